@@ -1,0 +1,35 @@
+# The README's commands. Each target builds .venv on a bare machine when needed.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export HF_HUB_OFFLINE := 1
+export TRANSFORMERS_OFFLINE := 1
+
+.PHONY: repro test lint bench networks clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch first and pinned: the local CPU build, never a multi-GB CUDA download
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+repro: $(STAMP)  ## the main job: scripted driver over every scenario and density, metrics table
+	$(BIN)/hcrmp-data drive --policy scripted --scenario all --density all --episodes 10
+
+test: $(STAMP)  ## the test suite (what CI runs)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check hcrmp_data tests benchmarks
+
+bench: $(STAMP)
+	$(BIN)/hcrmp-data bench env
+
+networks: $(STAMP)  ## rebuild the shipped SUMO networks from their plain XML with netconvert
+	$(BIN)/python -m hcrmp_data.sim.networks
+
+clean:
+	rm -rf $(VENV)

@@ -1,0 +1,149 @@
+"""Actor (Beta policy) and N critics over a window of the last J observation frames.
+
+Input layout, the contract with the caller: every network takes ``frames`` of shape
+``[B, J, obs_dim]``, the last J observations of one env, oldest first. Conditioning inputs
+(the hint's 4-dim scenario vector, 9-dim object vector and the critic weights lambda) are
+*part of the observation*: the caller appends them to each raw observation before frame
+stacking (``obs = concat(raw, scenario, object, lambda)``), so the actor and every critic see
+them in every frame with no second input path, and ``obs_dim`` counts them.
+
+Each trunk is a per-frame MLP followed by a GRU over the J frames (the paper's spatial encoder +
+GRU). The GRU starts from zero on every window, so no hidden state is carried between env steps
+and rollout samples can be shuffled freely (no truncated BPTT bookkeeping). ``gru_size=0`` drops
+the GRU and runs the MLP on the J frames concatenated, which with J=1 is SB3's ``MlpPolicy``.
+
+Actor and critics have separate trunks (the paper's "independent representation learning for
+distinct objectives"), so the N critics never share features with each other or with the actor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import nn
+from torch.distributions import Beta
+
+from hcrmp_data.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Shape of the actor and critic networks."""
+
+    frames: int = 1  # J: observation frames the networks see (J=1: the current observation only)
+    hidden_sizes: tuple[int, ...] = (64, 64)  # per-frame MLP widths, for the actor and each critic
+    gru_size: int = 64  # GRU hidden size over the J frames; 0 = no GRU, MLP over concatenated frames
+    activation: Literal["tanh", "relu"] = "tanh"  # hidden-layer nonlinearity
+    ortho_init: bool = True  # orthogonal init (gains sqrt 2 / 0.01 policy head / 1 value head), as SB3
+    beta_eps: float = 1e-6  # Beta samples are clamped to [eps, 1-eps] so log-probs stay finite
+
+    def __post_init__(self) -> None:
+        if self.frames < 1:
+            raise ConfigError(f"network.frames: must be >= 1, got {self.frames}")
+        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
+            raise ConfigError(f"network.hidden_sizes: need one or more sizes >= 1, got {self.hidden_sizes}")
+        if self.gru_size < 0:
+            raise ConfigError(f"network.gru_size: must be >= 0 (0 = no GRU), got {self.gru_size}")
+        if self.activation not in ("tanh", "relu"):
+            raise ConfigError(f"network.activation: {self.activation!r} is not one of 'tanh', 'relu'")
+        if not 0.0 < self.beta_eps < 0.01:
+            raise ConfigError(f"network.beta_eps: must lie in (0, 0.01), got {self.beta_eps}")
+        object.__setattr__(self, "hidden_sizes", tuple(self.hidden_sizes))
+
+
+def _init(layer: nn.Linear, gain: float, ortho: bool) -> nn.Linear:
+    if ortho:
+        nn.init.orthogonal_(layer.weight, gain)
+        nn.init.zeros_(layer.bias)
+    return layer
+
+
+class FrameEncoder(nn.Module):
+    """``[B, J, obs_dim] -> [B, out_dim]``: per-frame MLP then GRU, or an MLP over the flat window."""
+
+    def __init__(self, obs_dim: int, cfg: NetworkConfig) -> None:
+        super().__init__()
+        act: type[nn.Module] = nn.Tanh if cfg.activation == "tanh" else nn.ReLU
+        in_dim = obs_dim if cfg.gru_size else obs_dim * cfg.frames
+        layers: list[nn.Module] = []
+        for width in cfg.hidden_sizes:
+            layers += [_init(nn.Linear(in_dim, width), math.sqrt(2), cfg.ortho_init), act()]
+            in_dim = width
+        self.mlp = nn.Sequential(*layers)
+        self.gru = nn.GRU(in_dim, cfg.gru_size, batch_first=True) if cfg.gru_size else None
+        self.out_dim = cfg.gru_size or in_dim
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        if self.gru is None:
+            return self.mlp(frames.flatten(1))
+        _, h_last = self.gru(self.mlp(frames))  # h_last: [1, B, gru_size]
+        return h_last[0]
+
+
+class ActorCritic(nn.Module):
+    """Beta policy over a bounded box and ``n_critics`` value heads, each with its own trunk.
+
+    The policy is a product of independent Beta(alpha, beta) over ``x`` in [0, 1]^act_dim with
+    ``alpha, beta = softplus(.) + 1`` (so both >= 1: unimodal, finite density at the bounds). The
+    env action is ``low + (high - low) * x``. Log-probabilities and entropy are of ``x``: the affine
+    map adds a constant that cancels in the PPO ratio.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_low: torch.Tensor,
+        act_high: torch.Tensor,
+        n_critics: int,
+        cfg: NetworkConfig,
+    ) -> None:
+        super().__init__()
+        if n_critics < 1:
+            raise ValueError(f"n_critics must be >= 1, got {n_critics}")
+        self.cfg = cfg
+        self.obs_dim = obs_dim
+        self.act_dim = int(act_low.numel())
+        self.register_buffer("act_low", act_low.detach().clone().float())
+        self.register_buffer("act_scale", (act_high - act_low).detach().clone().float())
+        self.actor_trunk = FrameEncoder(obs_dim, cfg)
+        self.actor_head = _init(nn.Linear(self.actor_trunk.out_dim, 2 * self.act_dim), 0.01, cfg.ortho_init)
+        self.critic_trunks = nn.ModuleList(FrameEncoder(obs_dim, cfg) for _ in range(n_critics))
+        self.critic_heads = nn.ModuleList(
+            _init(nn.Linear(t.out_dim, 1), 1.0, cfg.ortho_init) for t in self.critic_trunks
+        )
+
+    @property
+    def n_critics(self) -> int:
+        return len(self.critic_heads)
+
+    def distribution(self, frames: torch.Tensor) -> Beta:
+        """The policy over ``x`` in [0, 1]^act_dim for a batch of frame windows ``[B, J, obs_dim]``."""
+        raw = self.actor_head(self.actor_trunk(frames))
+        alpha, beta = nn.functional.softplus(raw).add(1.0).chunk(2, dim=-1)
+        return Beta(alpha, beta, validate_args=False)
+
+    def values(self, frames: torch.Tensor) -> torch.Tensor:
+        """Critic values ``[n_critics, B]``."""
+        pairs = zip(self.critic_trunks, self.critic_heads, strict=True)
+        return torch.stack([head(trunk(frames)).squeeze(-1) for trunk, head in pairs])
+
+    def sample(self, frames: torch.Tensor) -> torch.Tensor:
+        """A clamped Beta sample ``x`` in [eps, 1-eps]: store and score this value, not the raw draw."""
+        eps = self.cfg.beta_eps
+        return self.distribution(frames).sample().clamp(eps, 1.0 - eps)
+
+    def mean_action(self, frames: torch.Tensor) -> torch.Tensor:
+        """Deterministic ``x``: the Beta mean alpha / (alpha + beta), for evaluation."""
+        return self.distribution(frames).mean
+
+    def log_prob(self, dist: Beta, x: torch.Tensor) -> torch.Tensor:
+        """Joint log-density of ``x`` over action dimensions, ``[B]``."""
+        return dist.log_prob(x).sum(-1)
+
+    def to_env_action(self, x: torch.Tensor) -> torch.Tensor:
+        """Map ``x`` in [0, 1]^act_dim onto the action box."""
+        return self.act_low + self.act_scale * x
+

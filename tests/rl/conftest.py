@@ -23,7 +23,8 @@ class CountdownEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(self, length: int = 4, ending: str = "truncate", obs_extra: int = 1) -> None:
         self.length, self.ending = length, ending
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (1 + obs_extra,), np.float32)
-        self.action_space = gym.spaces.Box(np.array([-1.0, 0.0], np.float32), np.array([1.0, 2.0], np.float32))
+        low, high = np.array([-1.0, 0.0], np.float32), np.array([1.0, 2.0], np.float32)
+        self.action_space = gym.spaces.Box(low, high)
         self.t = 0
 
     def _obs(self) -> np.ndarray:

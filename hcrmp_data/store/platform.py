@@ -39,6 +39,7 @@ RECORDED_PACKAGES = (
 )
 # Of those, the ones whose version can change numeric results (part of the platform key).
 KEYED_PACKAGES = ("numpy", "torch", "faiss-cpu", "libsumo")
+KEYED_FIELDS = ("machine", "isa_level", "system", "python", "byteorder", "versions")
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 _X86_LEVELS = (
@@ -119,7 +120,7 @@ def _static_fingerprint() -> dict[str, Any]:
 def platform_key(fingerprint: dict[str, Any] | None = None) -> str:
     """Short hash of the keyed part of a fingerprint: equal keys mean "matching platform"."""
     fp = fingerprint if fingerprint is not None else _static_fingerprint()
-    keyed = {k: fp.get(k) for k in ("machine", "isa_level", "system", "python", "byteorder", "versions")}
+    keyed = {k: fp.get(k) for k in KEYED_FIELDS}
     return hashlib.sha256(canonical_json(keyed).encode("ascii")).hexdigest()[:16]
 
 

@@ -91,8 +91,7 @@ class TableSchema:
                 found = found.value_type
             if found != expected:
                 raise HcrmpError(
-                    f"{where}: column {self.name}.{column.name} is {found}, "
-                    f"the schema declares {column.type}"
+                    f"{where}: column {self.name}.{column.name} is {found}, the schema declares {column.type}"
                 )
 
 

@@ -45,7 +45,7 @@ def _dir_size(path: Path) -> int:
 
 
 @contextmanager
-def _exclusive(lock_path: Path, artifact_id: str) -> Iterator[None]:
+def exclusive(lock_path: Path, artifact_id: str) -> Iterator[None]:
     """Hold the build lock of one id, or fail saying which process has it."""
     fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
@@ -136,7 +136,9 @@ class Store:
         else:
             path = Path(text).expanduser().resolve()
             if not path.is_dir():
-                raise HcrmpError(f"{text}: no such artifact id or directory")
+                raise HcrmpError(
+                    f"{text}: no such artifact id or directory; list artifacts with `hcrmp-data ls`"
+                )
         return Artifact(path, read_manifest(path))
 
     def list(self, kind: str | None = None) -> list[Artifact]:
@@ -203,7 +205,7 @@ class Store:
             input_hashes[input_id] = self.open(input_id).manifest.get("content_hash")
         self.tmp_root.mkdir(parents=True, exist_ok=True)
         lock_path = self.tmp_root / f"{artifact_id}{LOCK_SUFFIX}"
-        with _exclusive(lock_path, artifact_id):
+        with exclusive(lock_path, artifact_id):
             if self.exists(artifact_id):  # another process finished it while we waited
                 return self.open(artifact_id), False
             work = self.tmp_root / artifact_id

@@ -288,6 +288,7 @@ class ArtifactWriter:
         }
         text = json.dumps(manifest, indent=2, sort_keys=False, allow_nan=False) + "\n"
         self.write_bytes_internal(MANIFEST_NAME, text.encode("utf-8"))
+        self._sidecar.unlink(missing_ok=True)  # store bookkeeping never ships in the artifact
         return manifest
 
     def write_bytes_internal(self, name: str, data: bytes) -> None:

@@ -286,7 +286,8 @@ def train(
         C,
         config.network,
     )
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, eps=config.adam_eps)
+    parameters = list(model.parameters())
+    optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
     fixed_weights = np.broadcast_to(config.weights(), (N, C))
     eps = config.network.beta_eps
 
@@ -420,7 +421,7 @@ def train(
 
                 optimizer.zero_grad()
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(parameters, config.max_grad_norm)
                 optimizer.step()
                 pg_losses.append(pg_loss.item())
                 v_losses.append(v_loss.detach().numpy())

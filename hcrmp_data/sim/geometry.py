@@ -1,0 +1,264 @@
+"""Exact 2-D geometry the env relies on instead of SUMO's own checks.
+
+SUMO does not report every ego collision (SUMO-NOTES: a remote-controlled ego between lanes is
+driven through), has no line-of-sight model and knows nothing of our parked cars, so collisions,
+occlusion and road membership are computed here, vectorised with numpy over all nearby agents.
+
+Conventions: world frame x east / y north in metres (SUMO's), headings in radians counter-clockwise
+from +x. A box is (cx, cy, heading, half_length, half_width) around its centre.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hcrmp_data.errors import SimulationError
+
+NO_LANE_END = 200.0  # distance reported when the current lane continues (m); also the cap
+
+
+def boxes_overlap(ego: tuple[float, float, float, float, float], others: np.ndarray) -> np.ndarray:
+    """Separating-axis test of one oriented box against N boxes; returns a bool array [N].
+
+    ``others`` is [N, 5] with columns (cx, cy, heading, half_length, half_width). Touching boxes
+    (zero-area contact) do not count as overlapping.
+    """
+    if len(others) == 0:
+        return np.zeros(0, dtype=bool)
+    ex, ey, eh, el, ew = ego
+    ecos, esin = math.cos(eh), math.sin(eh)
+    dx = others[:, 0] - ex
+    dy = others[:, 1] - ey
+    ocos = np.cos(others[:, 2])
+    osin = np.sin(others[:, 2])
+    ol = others[:, 3]
+    ow = others[:, 4]
+    # |cos| between the ego's axes and the other's axes
+    c_uu = np.abs(ecos * ocos + esin * osin)  # ego u . other u  (= ego v . other v)
+    c_uv = np.abs(-ecos * osin + esin * ocos)  # ego u . other v  (= ego v . other u)
+    # axis: ego u
+    sep = np.abs(dx * ecos + dy * esin) >= el + ol * c_uu + ow * c_uv
+    # axis: ego v
+    sep |= np.abs(-dx * esin + dy * ecos) >= ew + ol * c_uv + ow * c_uu
+    # axis: other u
+    sep |= np.abs(dx * ocos + dy * osin) >= ol + el * c_uu + ew * c_uv
+    # axis: other v
+    sep |= np.abs(-dx * osin + dy * ocos) >= ow + el * c_uv + ew * c_uu
+    return ~sep
+
+
+def box_corners(boxes: np.ndarray) -> np.ndarray:
+    """Corners [N, 4, 2] of boxes [N, 5], counter-clockwise from front-left."""
+    c = np.cos(boxes[:, 2])[:, None]
+    s = np.sin(boxes[:, 2])[:, None]
+    lx = boxes[:, 3:4] * np.array([1.0, -1.0, -1.0, 1.0])
+    ly = boxes[:, 4:5] * np.array([1.0, 1.0, -1.0, -1.0])
+    x = boxes[:, 0:1] + lx * c - ly * s
+    y = boxes[:, 1:2] + lx * s + ly * c
+    return np.stack([x, y], axis=-1)
+
+
+def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.ndarray,
+                 target_is_occluder: np.ndarray | None = None) -> np.ndarray:
+    """Which target boxes the eye can see: any of a target's centre and four corners in clear view.
+
+    A sight line is blocked when it crosses an occluder box (shrunk by 5 cm so that a grazing
+    line does not count). ``target_is_occluder[i]`` is the occluder row of target i (or -1), so a
+    target never hides itself. Returns a bool array [len(targets)].
+    """
+    n = len(targets)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    if len(occluders) == 0:
+        return np.ones(n, dtype=bool)
+    points = np.concatenate([targets[:, None, :2], box_corners(targets)], axis=1)  # [T, 5, 2]
+    ox = occluders[:, 0]
+    oy = occluders[:, 1]
+    oc = np.cos(occluders[:, 2])
+    os_ = np.sin(occluders[:, 2])
+    hl = np.maximum(occluders[:, 3] - 0.05, 0.0)
+    hw = np.maximum(occluders[:, 4] - 0.05, 0.0)
+    # eye and points in each occluder's frame: shapes [O] and [T, 5, O]
+    ex0 = (eye[0] - ox) * oc + (eye[1] - oy) * os_
+    ey0 = -(eye[0] - ox) * os_ + (eye[1] - oy) * oc
+    px = points[..., 0:1]
+    py = points[..., 1:2]
+    qx = (px - ox) * oc + (py - oy) * os_
+    qy = -(px - ox) * os_ + (py - oy) * oc
+    blocked = _segment_hits_rect(ex0, ey0, qx, qy, hl, hw)  # [T, 5, O]
+    if target_is_occluder is not None:
+        rows = np.nonzero(target_is_occluder >= 0)[0]
+        blocked[rows, :, target_is_occluder[rows]] = False
+    return ~np.all(np.any(blocked, axis=2), axis=1)
+
+
+def _segment_hits_rect(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray,
+                       hl: np.ndarray, hw: np.ndarray) -> np.ndarray:
+    """Liang-Barsky clip of segments (x0,y0)->(x1,y1) against axis-aligned [-hl,hl]x[-hw,hw]."""
+    dx = x1 - x0
+    dy = y1 - y0
+    t_lo = np.zeros(np.broadcast(x1, hl).shape)
+    t_hi = np.ones_like(t_lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for d, p0, h in ((dx, x0, hl), (dy, y0, hw)):
+            inv = 1.0 / d
+            ta = (-h - p0) * inv
+            tb = (h - p0) * inv
+            t_near = np.minimum(ta, tb)
+            t_far = np.maximum(ta, tb)
+            parallel = d == 0
+            inside = np.abs(p0) <= h
+            t_near = np.where(parallel, np.where(inside, -np.inf, np.inf), t_near)
+            t_far = np.where(parallel, np.where(inside, np.inf, -np.inf), t_far)
+            t_lo = np.maximum(t_lo, t_near)
+            t_hi = np.minimum(t_hi, t_far)
+    return t_lo < t_hi
+
+
+@dataclass(frozen=True)
+class LanePosition:
+    """Where a point is relative to the nearest lane of the network."""
+
+    lane_id: str
+    edge_id: str
+    index: int  # lane index on its edge, 0 = rightmost
+    num_lanes: int  # lanes of that edge
+    offset: float  # signed lateral offset from the lane centre (m, left positive)
+    heading: float  # lane direction at that point (rad)
+    distance: float  # unsigned distance to the centreline (m)
+    to_lane_end: float  # distance to where the lane ends without continuation (m, capped)
+    width: float
+
+
+class RoadGeometry:
+    """Lanes of a SUMO network as polylines, for on-road checks and lane-relative coordinates.
+
+    Parsed once per network file from the .net.xml (no libsumo needed, so the parent process of a
+    vector env can use it too). Internal junction lanes count as road for the on-road check.
+    """
+
+    def __init__(self, net_file: Path, exclude_edges: tuple[str, ...] = ("depot",)) -> None:
+        try:
+            root = ET.parse(net_file).getroot()
+        except (ET.ParseError, OSError) as exc:
+            raise SimulationError(f"cannot read network {net_file}: {exc}") from exc
+        continues: set[str] = set()
+        for con in root.iter("connection"):
+            if not con.get("from", "").startswith(":"):
+                continues.add(f"{con.get('from')}_{con.get('fromLane')}")
+        p0, d, lane_of = [], [], []
+        self.lanes: list[dict] = []
+        for edge in root.iter("edge"):
+            edge_id = edge.get("id", "")
+            if edge_id in exclude_edges:
+                continue
+            internal = edge.get("function") == "internal"
+            lanes = edge.findall("lane")
+            for lane in lanes:
+                shape = np.array([[float(v) for v in pt.split(",")] for pt in lane.get("shape", "").split()])
+                if len(shape) < 2:
+                    raise SimulationError(f"{net_file}: lane {lane.get('id')} has no shape")
+                lane_id = lane.get("id", "")
+                seg_len = np.linalg.norm(np.diff(shape, axis=0), axis=1)
+                remaining = np.concatenate([np.cumsum(seg_len[::-1])[::-1], [0.0]])
+                info = {
+                    "id": lane_id,
+                    "edge": edge_id,
+                    "index": int(lane.get("index", "0")),
+                    "num_lanes": len(lanes),
+                    "width": float(lane.get("width", "3.2")),
+                    "internal": internal,
+                    "ends": (not internal) and lane_id not in continues,
+                    "remaining": remaining,  # distance from each shape point to the lane's end
+                    "shape": shape,
+                    "first_segment": len(p0),
+                }
+                self.lanes.append(info)
+                for k in range(len(shape) - 1):
+                    p0.append(shape[k])
+                    d.append(shape[k + 1] - shape[k])
+                    lane_of.append(len(self.lanes) - 1)
+        if not self.lanes:
+            raise SimulationError(f"{net_file}: no lanes found")
+        self._p0 = np.array(p0)
+        self._d = np.array(d)
+        self._len2 = np.maximum(np.einsum("ij,ij->i", self._d, self._d), 1e-12)
+        self._lane_of = np.array(lane_of)
+        self._half_width = np.array([self.lanes[i]["width"] / 2 for i in lane_of])
+        self._external = np.array([not self.lanes[i]["internal"] for i in lane_of])
+
+    def locate(self, x: float, y: float) -> tuple[LanePosition, bool]:
+        """The nearest non-internal lane to (x, y), and whether the point is on any lane's surface."""
+        rx = x - self._p0[:, 0]
+        ry = y - self._p0[:, 1]
+        t = np.clip((rx * self._d[:, 0] + ry * self._d[:, 1]) / self._len2, 0.0, 1.0)
+        cx = rx - t * self._d[:, 0]
+        cy = ry - t * self._d[:, 1]
+        dist2 = cx * cx + cy * cy
+        on_road = bool(np.any(dist2 <= self._half_width**2))
+        dist2_ext = np.where(self._external, dist2, np.inf)
+        k = int(np.argmin(dist2_ext))
+        lane = self.lanes[self._lane_of[k]]
+        dx, dy = self._d[k]
+        seg_len = math.sqrt(self._len2[k])
+        cross = dx * ry[k] - dy * rx[k]  # > 0 when the point is left of the lane direction
+        local = k - lane["first_segment"]
+        along_rest = (1.0 - t[k]) * seg_len + lane["remaining"][local + 1]
+        to_end = min(along_rest, NO_LANE_END) if lane["ends"] else NO_LANE_END
+        return (
+            LanePosition(
+                lane_id=lane["id"],
+                edge_id=lane["edge"],
+                index=lane["index"],
+                num_lanes=lane["num_lanes"],
+                offset=cross / seg_len,
+                heading=math.atan2(dy, dx),
+                distance=math.sqrt(dist2[k]),
+                to_lane_end=to_end,
+                width=lane["width"],
+            ),
+            on_road,
+        )
+
+    def on_road_points(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """Vectorised on-road test of many points (for the bird's-eye raster)."""
+        rx = xs[:, None] - self._p0[:, 0]
+        ry = ys[:, None] - self._p0[:, 1]
+        t = np.clip((rx * self._d[:, 0] + ry * self._d[:, 1]) / self._len2, 0.0, 1.0)
+        cx = rx - t * self._d[:, 0]
+        cy = ry - t * self._d[:, 1]
+        return np.any(cx * cx + cy * cy <= self._half_width**2, axis=1)
+
+    def lane_point(self, lane_id: str, s: float) -> tuple[float, float, float]:
+        """Point ``s`` metres along a lane's centreline, with the lane heading there."""
+        for lane in self.lanes:
+            if lane["id"] == lane_id:
+                shape = lane["shape"]
+                for a, b in zip(shape[:-1], shape[1:], strict=True):
+                    seg = float(np.hypot(*(b - a)))
+                    if s <= seg:
+                        heading = math.atan2(b[1] - a[1], b[0] - a[0])
+                        return (float(a[0] + (b[0] - a[0]) * s / seg), float(a[1] + (b[1] - a[1]) * s / seg),
+                                heading)
+                    s -= seg
+                raise SimulationError(f"lane {lane_id} is shorter than the requested position")
+        raise SimulationError(f"no lane {lane_id} in the network")
+
+    def lane_center_y(self, edge_id: str, index: int) -> float:
+        """y of a straight lane's centreline (our networks' lanes run along +x)."""
+        for lane in self.lanes:
+            if lane["edge"] == edge_id and lane["index"] == index:
+                return float(self._p0[lane["first_segment"], 1])
+        raise SimulationError(f"no lane {edge_id}_{index} in the network")
+
+
+@lru_cache(maxsize=8)
+def road_geometry(net_file: str) -> RoadGeometry:
+    """Cached RoadGeometry per network file (static for the process lifetime)."""
+    return RoadGeometry(Path(net_file))

@@ -1,0 +1,74 @@
+"""The ego's kinematic bicycle model: what the two normalised actions do to the car.
+
+Action[0] in [-1, 1]: throttle (> 0, up to ``max_accel``) or brake (< 0, up to ``max_brake``).
+Action[1] in [-1, 1]: steering command, a target front-wheel angle up to ``max_steer``, reached at
+``max_steer_rate``; the effective angle is further limited so that lateral acceleration stays below
+``max_lat_accel`` (tyre grip). Speeds are clipped to [0, max_speed]: no reversing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hcrmp_data.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Physical limits of the ego (a mid-size passenger car)."""
+
+    length: float = 4.5  # m
+    width: float = 1.8  # m
+    wheelbase: float = 2.7  # m
+    max_accel: float = 3.0  # m/s^2 at full throttle
+    max_brake: float = 8.0  # m/s^2 at full brake (dry-road emergency braking)
+    max_steer: float = 0.5  # rad front-wheel angle
+    max_steer_rate: float = 0.8  # rad/s
+    max_lat_accel: float = 5.0  # m/s^2
+    max_speed: float = 35.0  # m/s
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not value > 0:
+                raise ConfigError(f"VehicleLimits.{name} must be > 0, got {value}")
+
+
+@dataclass
+class EgoState:
+    """The ego's pose (centre of its box) and motion."""
+
+    x: float
+    y: float
+    heading: float  # rad, counter-clockwise from +x
+    speed: float  # m/s
+    steer: float = 0.0  # rad, current front-wheel angle
+    accel: float = 0.0  # m/s^2, longitudinal, last step
+    yaw_rate: float = 0.0  # rad/s, last step
+
+
+def step(state: EgoState, throttle: float, steer_cmd: float, dt: float, limits: VehicleLimits) -> EgoState:
+    """Advance the ego by ``dt`` seconds under a normalised action (kinematic bicycle at the centre)."""
+    accel = throttle * (limits.max_accel if throttle >= 0 else limits.max_brake)
+    speed = min(max(state.speed + accel * dt, 0.0), limits.max_speed)
+    accel = (speed - state.speed) / dt  # the acceleration that actually happened
+    target = steer_cmd * limits.max_steer
+    v_sq = max(speed * speed, 1e-6)
+    grip = math.atan(limits.max_lat_accel * limits.wheelbase / v_sq)
+    target = max(-grip, min(grip, target))
+    max_delta = limits.max_steer_rate * dt
+    steer = state.steer + max(-max_delta, min(max_delta, target - state.steer))
+    steer = max(-grip, min(grip, steer))
+    v_mid = 0.5 * (state.speed + speed)
+    beta = math.atan(0.5 * math.tan(steer))  # slip angle at the centre, rear axle at L/2
+    yaw_rate = v_mid * math.sin(beta) / (0.5 * limits.wheelbase)
+    heading_mid = state.heading + 0.5 * yaw_rate * dt
+    return EgoState(
+        x=state.x + v_mid * math.cos(heading_mid + beta) * dt,
+        y=state.y + v_mid * math.sin(heading_mid + beta) * dt,
+        heading=state.heading + yaw_rate * dt,
+        speed=speed,
+        steer=steer,
+        accel=accel,
+        yaw_rate=yaw_rate,
+    )

@@ -1,0 +1,21 @@
+<?xml version="1.0" encoding="UTF-8"?>
+
+<net version="1.20" junctionCornerDetail="5" limitTurnSpeed="5.50" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/net_file.xsd">
+
+    <location netOffset="0.00,0.00" convBoundary="0.00,-1000.00,1200.00,9.60" origBoundary="0.00,-1000.00,1200.00,9.60" projParameter="!"/>
+
+    <edge id="depot" from="depot0" to="depot1" priority="-1">
+        <lane id="depot_0" index="0" speed="22.22" length="60.00" shape="0.00,-1001.60 60.00,-1001.60"/>
+    </edge>
+    <edge id="road" from="start" to="end" priority="-1">
+        <lane id="road_0" index="0" speed="22.22" length="1200.00" shape="0.00,1.60 1200.00,1.60"/>
+        <lane id="road_1" index="1" speed="22.22" length="1200.00" shape="0.00,4.80 1200.00,4.80"/>
+        <lane id="road_2" index="2" speed="22.22" length="1200.00" shape="0.00,8.00 1200.00,8.00"/>
+    </edge>
+
+    <junction id="depot0" type="dead_end" x="0.00" y="-1000.00" incLanes="" intLanes="" shape="0.00,-1000.00 0.00,-1003.20"/>
+    <junction id="depot1" type="dead_end" x="60.00" y="-1000.00" incLanes="depot_0" intLanes="" shape="60.00,-1003.20 60.00,-1000.00"/>
+    <junction id="end" type="dead_end" x="1200.00" y="9.60" incLanes="road_0 road_1 road_2" intLanes="" shape="1200.00,-0.00 1200.00,9.60"/>
+    <junction id="start" type="dead_end" x="0.00" y="9.60" incLanes="" intLanes="" shape="0.00,9.60 0.00,-0.00"/>
+
+</net>

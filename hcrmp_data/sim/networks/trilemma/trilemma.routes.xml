@@ -1,0 +1,4 @@
+<additional>
+    <route id="main" edges="road"/>
+    <route id="depot" edges="depot"/>
+</additional>

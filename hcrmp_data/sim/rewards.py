@@ -1,0 +1,63 @@
+"""Reward components, one per critic of the multi-critic PPO (safety, efficiency, comfort).
+
+The env reports each component in ``info["rewards"]`` and a scalar reward that is their weighted
+sum ``sum_i w_i r_i`` with the weights of ``RewardWeights`` (all three required: a missing weight is
+an error, never a silent zero). Components per 0.1 s step:
+
+    safety      -1 on collision or leaving the road (terminal), else -0.1 * risk, where
+                risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane
+    efficiency  0.1 * progress along the road / (speed limit * dt), in [-0.1, 0.1]; +1 on success
+    comfort     -0.1 * min(1, (a_long / 3)^2 + (jerk / 10)^2 + (a_lat / 3)^2), units m/s^2 and m/s^3
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from hcrmp_data.errors import ConfigError
+
+COMPONENTS = ("safety", "efficiency", "comfort")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the scalar reward; each critic still sees its own component."""
+
+    safety: float  # weight of the safety component
+    efficiency: float  # weight of the efficiency component
+    comfort: float  # weight of the comfort component
+
+    def __post_init__(self) -> None:
+        for name in COMPONENTS:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or value != value or value < 0:
+                raise ConfigError(f"reward weight {name!r} must be a number >= 0, got {value!r}")
+
+    @classmethod
+    def from_mapping(cls, weights: Mapping[str, float]) -> RewardWeights:
+        """Build from a dict; a missing or unknown component is an error that names it."""
+        unknown = sorted(set(weights) - set(COMPONENTS))
+        if unknown:
+            raise ConfigError(f"unknown reward component {unknown[0]!r}; components: {', '.join(COMPONENTS)}")
+        missing = [c for c in COMPONENTS if c not in weights]
+        if missing:
+            raise ConfigError(f"reward weight {missing[0]!r} is missing; give all of: {', '.join(COMPONENTS)}")
+        return cls(**{c: float(weights[c]) for c in COMPONENTS})
+
+    def combine(self, rewards: Mapping[str, float]) -> float:
+        """The scalar reward: weighted sum of the components."""
+        return self.safety * rewards["safety"] + self.efficiency * rewards["efficiency"] + self.comfort * rewards["comfort"]
+
+
+DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)
+
+
+def components(*, collided: bool, off_road: bool, success: bool, risk: float, progress: float,
+               speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
+    """The three reward components of one step (see module docstring for the definitions)."""
+    safety = -1.0 if (collided or off_road) else -0.1 * risk
+    efficiency = max(-0.1, min(0.1, 0.1 * progress / (speed_limit * dt))) + (1.0 if success else 0.0)
+    effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
+    comfort = -0.1 * min(1.0, effort)
+    return {"safety": safety, "efficiency": efficiency, "comfort": comfort}

@@ -42,9 +42,15 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from hcrmp_data import seeding
-from hcrmp_data.config import to_dict
+from hcrmp_data.config import from_dict, to_dict
 from hcrmp_data.errors import ConfigError
-from hcrmp_data.rl.checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from hcrmp_data.rl.checkpoint import (
+    CheckpointError,
+    capture_rng,
+    load_checkpoint,
+    restore_rng,
+    save_checkpoint,
+)
 from hcrmp_data.rl.gae import gae
 from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
 
@@ -295,11 +301,13 @@ def train(
     start_update, env_steps = 0, 0
     env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
     ckpt_path = Path(checkpoint_dir) / "last" if checkpoint_dir is not None else None
+    layout = {"obs_dim": obs_dim, "act_dim": act_dim, "n_critics": C, "frames": J}
     if resume:
         if ckpt_path is None or not ckpt_path.exists():
             raise ConfigError(f"resume: no checkpoint at {ckpt_path}; train without resume first")
         ckpt = load_checkpoint(ckpt_path)
         _check_resumable(config, ckpt.config)
+        _check_layout(layout, ckpt.progress.get("layout", {}), ckpt_path)
         model.load_state_dict(ckpt.model)
         optimizer.load_state_dict(ckpt.optimizer)
         restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
@@ -457,6 +465,7 @@ def train(
                 optimizer=optimizer.state_dict(),
                 rng=capture_rng({"minibatches": shuffle_rng}),
                 progress={
+                    "layout": layout,
                     "update": update + 1,
                     "env_steps": env_steps,
                     "curve": [r._asdict() for r in curve],
@@ -484,6 +493,30 @@ def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[fl
         returns.append(total)
     env.close()
     return returns
+
+
+def load_policy(path: str | Path) -> ActorCritic:
+    """The trained ActorCritic of a checkpoint directory (written by ``train``), in eval mode."""
+    ckpt = load_checkpoint(path)
+    config = from_dict(PPOConfig, ckpt.config, where=f"{path}/config.json")
+    layout = ckpt.progress.get("layout")
+    if not layout:
+        raise CheckpointError(f"{path}: state.json has no observation layout; not written by ppo.train")
+    low = ckpt.model["act_low"]
+    high = low + ckpt.model["act_scale"]
+    model = ActorCritic(layout["obs_dim"], low, high, layout["n_critics"], config.network)
+    model.load_state_dict(ckpt.model)
+    return model.eval()
+
+
+def _check_layout(current: dict[str, int], saved: dict[str, int], path: Path) -> None:
+    """The env must present the observation/action layout the checkpoint was trained on."""
+    for key, value in current.items():
+        if saved.get(key) != value:
+            raise ConfigError(
+                f"resume: {path} was trained with {key}={saved.get(key)}, the env and config give {value} "
+                "(another observation layout: different hint features, frames or reward components?)"
+            )
 
 
 def _check_resumable(config: PPOConfig, saved: dict[str, Any]) -> None:
@@ -516,6 +549,7 @@ __all__ = [
     "check_weights",
     "evaluate",
     "integrate_advantages",
+    "load_policy",
     "make_vector_env",
     "push_frame",
     "train",

@@ -14,7 +14,9 @@ from hcrmp_data.rl.networks import NetworkConfig
 from hcrmp_data.rl.ppo import (
     PPOConfig,
     _component_rewards,
+    evaluate,
     integrate_advantages,
+    load_policy,
     make_vector_env,
     push_frame,
     train,
@@ -234,3 +236,23 @@ def test_resume_restores_the_learner_exactly_and_is_deterministic(tmp_path, coun
         train(tiny(seed=4, total_steps=256, gamma=0.5), fns, checkpoint_dir=ckpt, resume=True)
     with pytest.raises(ConfigError, match="no checkpoint"):
         train(tiny(seed=4), fns, checkpoint_dir=tmp_path / "nothing", resume=True)
+
+
+def test_resume_refuses_another_observation_layout(tmp_path, countdown) -> None:
+    train(tiny(seed=1, total_steps=128), [lambda: countdown(obs_extra=1)] * 2, checkpoint_dir=tmp_path)
+    with pytest.raises(ConfigError, match="obs_dim=2, the env and config give 4"):
+        train(tiny(seed=1), [lambda: countdown(obs_extra=3)] * 2, checkpoint_dir=tmp_path, resume=True)
+
+
+def test_load_policy_gives_back_the_trained_actor(tmp_path, pendulum_fn) -> None:
+    result = train(tiny(seed=6, total_steps=128), [pendulum_fn] * 2, checkpoint_dir=tmp_path)
+    policy = load_policy(tmp_path / "last")
+    assert_bitwise_equal(params(policy), params(result.model))
+    seeds = [10_000, 10_001]
+    assert evaluate(policy, pendulum_fn, seeds) == evaluate(result.model, pendulum_fn, seeds)
+
+
+def test_async_workers_give_the_same_bytes_as_in_process_envs(pendulum_fn) -> None:
+    sync = train(tiny(seed=9, total_steps=128), [pendulum_fn] * 2)
+    spawned = train(tiny(seed=9, total_steps=128, vector_env="async"), [pendulum_fn] * 2)
+    assert_bitwise_equal(params(sync.model), params(spawned.model))

@@ -263,7 +263,7 @@ class ArtifactWriter:
                 "sort_by": meta["sort_by"],
                 "row_group_size": meta["row_group_size"],
             }
-        now = _dt.datetime.now(_dt.UTC).replace(microsecond=0)
+        now = _dt.datetime.now(_dt.UTC)  # microseconds: "latest" must order quick successive builds
         manifest = {
             "manifest_version": MANIFEST_VERSION,
             "id": self.id,
@@ -281,7 +281,7 @@ class ArtifactWriter:
             "packages": platform.package_versions(),
             "platform": platform.fingerprint(),
             "created": {
-                "time": now.isoformat().replace("+00:00", "Z"),
+                "time": now.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
                 "host": socket.gethostname(),
                 "argv": list(sys.argv),
             },

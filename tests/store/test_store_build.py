@@ -65,7 +65,9 @@ def test_manifest_records_what_the_issue_asks(store: Store) -> None:
     platform = m["platform"]
     assert {"machine", "isa_level", "versions", "threads", "key"} <= set(platform)
     assert set(platform["versions"]) == {"numpy", "torch", "faiss-cpu", "libsumo"}
-    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", m["created"]["time"]) and m["created"]["host"]
+    assert (
+        re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z", m["created"]["time"]) and m["created"]["host"]
+    )
 
 
 def test_tables_are_sorted_and_readable_through_arrow_and_duckdb(store: Store) -> None:

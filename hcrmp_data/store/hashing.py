@@ -121,9 +121,7 @@ def _feed_column(digest: Any, f: pa.Field, column: pa.ChunkedArray) -> None:
     _feed_bytes(digest, f.name.encode("utf-8"))
     _feed_bytes(digest, (type_text(f.type) + ("" if f.nullable else " not null")).encode("utf-8"))
     if isinstance(column, pa.ChunkedArray):
-        array = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
-        if column.num_chunks == 0:
-            array = pa.array([], type=column.type)
+        array = column.chunk(0) if column.num_chunks == 1 else column.combine_chunks()
     else:
         array = column
     _feed_array(digest, array)
@@ -179,18 +177,23 @@ def _feed_array(digest: Any, arr: pa.Array) -> None:
             rows = np.nonzero(valid)[0]
             child = child.take(pa.array((rows[:, None] * size + np.arange(size)).reshape(-1)))
         _feed_array(digest, child)
-    elif pa.types.is_list(tp) or pa.types.is_large_list(tp) or pa.types.is_map(tp):
-        offsets = np.asarray(arr.offsets, dtype=np.int64)
-        lengths = np.diff(offsets)
-        values = arr.values
-        if valid is not None and not valid.all():
-            lengths = np.where(valid, lengths, 0)
-            starts = offsets[:-1][valid]
-            sizes = lengths[valid]
-            index = np.repeat(starts - np.cumsum(sizes) + sizes, sizes) + np.arange(int(sizes.sum()))
-            child = values.take(pa.array(index, type=pa.int64()))
+    elif pa.types.is_list(tp) or pa.types.is_large_list(tp) or pa.types.is_map(tp) or _is_list_view(tp):
+        if _is_list_view(tp):
+            starts = np.asarray(arr.offsets, dtype=np.int64)
+            lengths = np.asarray(arr.sizes.fill_null(0), dtype=np.int64)
+            contiguous = False
         else:
+            offsets = np.asarray(arr.offsets, dtype=np.int64)
+            starts, lengths = offsets[:-1], np.diff(offsets)
+            contiguous = valid is None or bool(valid.all())
+        values = arr.values
+        if contiguous:
             child = values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
+        else:
+            if valid is not None:
+                lengths = np.where(valid, lengths, 0)
+            index = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(int(lengths.sum()))
+            child = values.take(pa.array(index, type=pa.int64()))
         digest.update(lengths.astype("<i8").tobytes())
         _feed_array(digest, child)
     elif pa.types.is_struct(tp):

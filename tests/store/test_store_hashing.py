@@ -118,3 +118,48 @@ def test_file_hash_is_sha256_of_bytes(tmp_path: Path) -> None:
     path = tmp_path / "blob.bin"
     path.write_bytes(b"abc")
     assert file_hash(path) == "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+
+
+def test_view_layouts_hash_like_their_plain_types() -> None:
+    strings = pa.array(["x", None, "yz"])
+    assert table_hash(pa.table({"s": strings})) == table_hash(pa.table({"s": strings.cast(pa.string_view())}))
+    lists = pa.array([[1], None, [2, 3], []], pa.list_(pa.int64()))
+    views = pa.ListViewArray.from_arrays(
+        pa.array([5, 0, 0, 3]),
+        pa.array([1, 0, 2, 0]),
+        pa.array([2, 3, 99, 99, 99, 1]),
+        mask=pa.array([False, True, False, False]),
+    )
+    assert table_hash(pa.table({"v": lists})) == table_hash(pa.table({"v": views}))
+
+
+ROUND_TRIP_TYPES = {
+    "date32": pa.array([0, None, 19000], pa.date32()),
+    "time32": pa.array([1, None, 3], pa.time32("ms")),
+    "timestamp_ns": pa.array([1, None, 3], pa.timestamp("ns")),
+    "duration": pa.array([1, None, 3], pa.duration("s")),
+    "uint32": pa.array([1, None, 2**32 - 1], pa.uint32()),
+    "float16": pa.array(np.array([1.5, np.nan, 2], dtype=np.float16)),
+    "decimal": pa.array([1, None, -4], pa.decimal128(5, 2)),
+    "large_list": pa.array([[1], None, [2, 3]], pa.large_list(pa.int64())),
+    "map": pa.array([[("a", 1)], None, [("b", 2), ("c", None)]], pa.map_(pa.string(), pa.int64())),
+    "null": pa.nulls(3),
+    "dotted.name": pa.array([1, 2, 3]),
+    "binary": pa.array([b"x", None, b"\x00\x01"]),
+    "fixed_binary": pa.array([b"ab", None, b"cd"], pa.binary(2)),
+    "list_of_struct": pa.array([[{"x": 1}], [], None], pa.list_(pa.struct([("x", pa.int8())]))),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ROUND_TRIP_TYPES))
+def test_in_memory_hash_equals_stored_hash(tmp_path: Path, name: str) -> None:
+    # (date64 is the exception: Parquet stores it as date32, so only the stored hash is recorded)
+    table = pa.table({name: ROUND_TRIP_TYPES[name], "row": pa.array([0, 1, 2])})
+    path = tmp_path / "t.parquet"
+    pq.write_table(table, path)
+    assert parquet_hash(path)[0] == table_hash(table)
+
+
+def test_empty_tables_hash() -> None:
+    empty = pa.table({"a": pa.chunked_array([], pa.int64())})
+    assert table_hash(empty) == table_hash(pa.table({"a": pa.array([], pa.int64())}))

@@ -105,6 +105,21 @@ def thread_settings() -> dict[str, Any]:
     return threads
 
 
+def policy_checks(threads: dict[str, Any] | None = None) -> dict[str, bool]:
+    """Determinism-policy facts about this process, recorded in manifests and surfaced by verify.
+
+    ``threads_pinned``: every pinning variable is set to one value and torch (if loaded) agrees,
+    as ``hcrmp_data.seeding.pin_threads`` leaves it. ``libsumo_in_parent``: libsumo was imported
+    in this process, which the policy forbids for a process that starts environment workers.
+    """
+    threads = thread_settings() if threads is None else threads
+    values = {threads.get(var) for var in THREAD_ENV}
+    pinned = len(values) == 1 and None not in values
+    if pinned and "torch" in threads:
+        pinned = str(threads["torch"]) == next(iter(values))
+    return {"threads_pinned": pinned, "libsumo_in_parent": "libsumo" in sys.modules}
+
+
 @lru_cache(maxsize=1)
 def _static_fingerprint() -> dict[str, Any]:
     return {

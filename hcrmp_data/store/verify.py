@@ -148,6 +148,16 @@ def check_artifact(
     check.platform_key = built_on.get("key")
     check.platform = {k: built_on.get(k) for k in _platform.KEYED_FIELDS if k in built_on}
     check.content_hash = manifest.get("content_hash")
+    policy = manifest.get("policy") or {}
+    if check.determinism == "platform" and policy.get("threads_pinned") is False:
+        check.warnings.append(
+            "built without pinned threads (hcrmp_data.seeding.pin_threads): its bytes may not reproduce "
+            "even on a matching platform"
+        )
+    if policy.get("libsumo_in_parent"):
+        check.warnings.append(
+            "built in a process that imported libsumo (the policy runs SUMO in spawned workers)"
+        )
     try:
         expected_id = id_from_manifest(manifest)
     except (HcrmpError, KeyError, TypeError) as exc:

@@ -280,6 +280,7 @@ class ArtifactWriter:
             "summary": self._summary,
             "packages": platform.package_versions(),
             "platform": platform.fingerprint(),
+            "policy": platform.policy_checks(),
             "created": {
                 "time": now.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
                 "host": socket.gethostname(),

@@ -184,3 +184,22 @@ def test_lock_is_not_written_for_a_failing_store_and_bad_locks_are_explained(
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(HcrmpError, match="not an hcrmp-data lock file"):
         verify(None, store, lock=tmp_path / "bad.json")
+
+
+def test_unpinned_threads_are_recorded_and_warned(store: Store, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    loose, _ = store.build(spec(config={"threads": "loose"}), _build)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        monkeypatch.setenv(var, "1")
+    if "torch" in sys.modules:
+        monkeypatch.setattr(sys.modules["torch"], "get_num_threads", lambda: 1)
+    pinned, _ = store.build(spec(config={"threads": "pinned"}), _build)
+    assert loose.manifest["policy"]["threads_pinned"] is False
+    assert pinned.manifest["policy"]["threads_pinned"] is True
+    assert pinned.manifest["platform"]["threads"]["OMP_NUM_THREADS"] == "1"
+    warnings = {c.id: c.warnings for c in verify(None, store).checks}
+    assert any("without pinned threads" in w for w in warnings[loose.id])
+    assert not any("pinned threads" in w for w in warnings[pinned.id])

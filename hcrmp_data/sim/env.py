@@ -44,6 +44,9 @@ from hcrmp_data.sim.scenarios import (
 from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_options
 
 OBSERVATION_MODES = ("vector", "vector+bev")
+_PARKED_WINDOW = observation.SENSOR_RANGE + 5.0  # m: parked cars farther along x are never read
+_CANDIDATES_PER_SLOT = 2  # visibility is decided for the 2K nearest agents (K observation slots)
+_PED_KIND = np.array([observation.KIND_PEDESTRIAN])
 _ACTION_TOLERANCE = 1e-6
 
 
@@ -60,7 +63,7 @@ class HcrmpDrivingEnv(gym.Env):
                  reward_weights: Mapping[str, float] | RewardWeights | None = None,
                  observation_mode: str = "vector", max_agents: int = observation.DEFAULT_MAX_AGENTS,
                  log_dir: str | os.PathLike[str] | None = None, render_mode: str | None = None,
-                 limits: kinematics.VehicleLimits | None = None) -> None:
+                 limits: kinematics.VehicleLimits | None = None, lane_shadow: bool = True) -> None:
         check_names(scenario, density)
         if observation_mode not in OBSERVATION_MODES:
             raise HcrmpError(f"unknown observation_mode {observation_mode!r}; choose one of {OBSERVATION_MODES}")
@@ -79,6 +82,7 @@ class HcrmpDrivingEnv(gym.Env):
         self.max_agents = int(max_agents)
         self.render_mode = render_mode
         self.limits = limits or kinematics.VehicleLimits()
+        self.lane_shadow = lane_shadow  # False only to demonstrate what the shadow prevents (tests)
         self._net = net_path(scenario)
         self._geometry = road_geometry(str(self._net))
         self._log_dir = Path(log_dir) if log_dir else logs_dir(resolve_home())
@@ -98,9 +102,14 @@ class HcrmpDrivingEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: ANN201
         super().reset(seed=seed)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
-        if options and "episode_seed" in options:
-            episode_seed = int(options["episode_seed"])
-        self.plan = plan = make_plan(self.scenario, self.density, episode_seed)
+        if options and "plan" in options:  # a hand-made TrafficPlan (custom traffic, tests)
+            plan = options["plan"]
+            if not isinstance(plan, TrafficPlan) or plan.scenario != self.scenario:
+                raise HcrmpError(f"options['plan'] must be a TrafficPlan for scenario {self.scenario!r}")
+            episode_seed = plan.seed
+        else:
+            plan = make_plan(self.scenario, self.density, episode_seed)
+        self.plan = plan
         if self._session is None:
             self._session = SumoSession()
         log_file = self._log_dir / f"sumo-{self.scenario}-{os.getpid()}.log"
@@ -119,6 +128,8 @@ class HcrmpDrivingEnv(gym.Env):
             np.array([[px, py, 0.0, PARKED_SIZE[0] / 2, PARKED_SIZE[1] / 2] for px, py in plan.parked])
             if plan.parked else np.zeros((0, 5))
         )
+        self._parked_kinds = np.full(len(self._parked), observation.KIND_STATIC)
+        self._parked_vel = np.zeros((len(self._parked), 2))
         self._metrics = EpisodeMetrics(dt=STEP_LENGTH)
         self._prev_accel = 0.0
         self._done = False
@@ -143,7 +154,8 @@ class HcrmpDrivingEnv(gym.Env):
         session = self._session
         if on_road:
             session.move_ego(*self._front(ego), ego.speed)
-            session.move_shadow(self._shadow_pose(ego, lane_pos), ego.speed)
+            if self.lane_shadow:
+                session.move_shadow(self._shadow_pose(ego, lane_pos), ego.speed)
         self._update_pedestrian()
         self._update_obstacle()
         session.insert_due(self._time)
@@ -274,16 +286,19 @@ class HcrmpDrivingEnv(gym.Env):
         kinds = np.zeros(n_sumo, dtype=np.int64)
         if "obstacle" in agents.ids:
             kinds[agents.ids.index("obstacle")] = observation.KIND_STATIC
-        extra_boxes = [self._parked[np.abs(self._parked[:, 0] - ego.x) < observation.SENSOR_RANGE + 5.0]] \
-            if len(self._parked) else []
-        extra_kinds = [np.full(len(extra_boxes[0]), observation.KIND_STATIC)] if extra_boxes else []
-        extra_vel = [np.zeros((len(extra_boxes[0]), 2))] if extra_boxes else []
+        extra_boxes, extra_kinds, extra_vel = [], [], []
+        if len(self._parked):
+            lo, hi = np.searchsorted(self._parked[:, 0], (ego.x - _PARKED_WINDOW, ego.x + _PARKED_WINDOW))
+            extra_boxes.append(self._parked[lo:hi])
+            extra_kinds.append(self._parked_kinds[lo:hi])
+            extra_vel.append(self._parked_vel[lo:hi])
         if self._ped_xy is not None:
             px, py = self._ped_xy
             extra_boxes.append(np.array([[px, py, math.pi / 2, PEDESTRIAN_SIZE[0] / 2, PEDESTRIAN_SIZE[1] / 2]]))
-            extra_kinds.append(np.array([observation.KIND_PEDESTRIAN]))
+            extra_kinds.append(_PED_KIND)
             walking = self._ped_start is not None and py < self.plan.pedestrian.y_end
             extra_vel.append(np.array([[0.0, self.plan.pedestrian.speed if walking else 0.0]]))
+        parked_ids = [f"parked.{i}" for i in range(lo, hi)] if len(self._parked) else []
         if extra_boxes:
             boxes = np.concatenate([boxes, *extra_boxes])
             kinds = np.concatenate([kinds, *extra_kinds])
@@ -296,12 +311,16 @@ class HcrmpDrivingEnv(gym.Env):
                ego.y + observation.EYE_FORWARD * math.sin(ego.heading))
         dist = np.hypot(boxes[:, 0] - eye[0], boxes[:, 1] - eye[1]) if len(boxes) else np.zeros(0)
         in_range = np.nonzero(dist <= observation.SENSOR_RANGE)[0]
+        in_range = in_range[np.argsort(dist[in_range], kind="stable")]
         visible = np.zeros(len(boxes), dtype=bool)
         if len(in_range):
-            occluders = boxes[in_range]
-            visible[in_range] = visible_mask(eye, occluders, occluders, target_is_occluder=np.arange(len(in_range)))
-        order = in_range[np.argsort(dist[in_range], kind="stable")]
-        order = order[visible[order]]
+            # the nearest candidates only, and only occluders nearer than the farthest of them
+            candidates = in_range[: _CANDIDATES_PER_SLOT * self.max_agents]
+            reach = dist[candidates[-1]]
+            occ_rows = in_range[dist[in_range] - boxes[in_range, 3] <= reach]
+            target_rows = np.arange(len(candidates))  # candidates are the first rows of occ_rows
+            visible[candidates] = visible_mask(eye, boxes[candidates], boxes[occ_rows], target_rows)
+        order = in_range[visible[in_range]]
         feats = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading, lane_pos.offset,
                                            boxes[order], vel[order], kinds[order])
         risk = _risk(feats, self.limits.length)
@@ -324,7 +343,7 @@ class HcrmpDrivingEnv(gym.Env):
             obs: Any = {"vector": vec, "bev": bev}
         else:
             obs = vec
-        ids = agents.ids + [f"parked.{i}" for i in range(len(extra_boxes[0]))] if self._parked.size else agents.ids
+        ids = agents.ids + parked_ids
         frame = {
             "collided": collided,
             "collided_with": [ids[i] if i < len(ids) else "pedestrian" for i in np.nonzero(hits)[0]],

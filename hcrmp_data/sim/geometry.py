@@ -57,11 +57,13 @@ def box_corners(boxes: np.ndarray) -> np.ndarray:
     """Corners [N, 4, 2] of boxes [N, 5], counter-clockwise from front-left."""
     c = np.cos(boxes[:, 2])[:, None]
     s = np.sin(boxes[:, 2])[:, None]
-    lx = boxes[:, 3:4] * np.array([1.0, -1.0, -1.0, 1.0])
-    ly = boxes[:, 4:5] * np.array([1.0, 1.0, -1.0, -1.0])
-    x = boxes[:, 0:1] + lx * c - ly * s
-    y = boxes[:, 1:2] + lx * s + ly * c
-    return np.stack([x, y], axis=-1)
+    lx = boxes[:, 3:4] * _CORNER_SIGNS[0]
+    ly = boxes[:, 4:5] * _CORNER_SIGNS[1]
+    return np.stack([boxes[:, 0:1] + lx * c - ly * s, boxes[:, 1:2] + lx * s + ly * c], axis=-1)
+
+
+_CORNER_SIGNS = np.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
+_SIGHT_POINTS = np.array([[0.0, 0.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 
 
 def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.ndarray,
@@ -71,54 +73,41 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
     A sight line is blocked when it crosses an occluder box (shrunk by 5 cm so that a grazing
     line does not count). ``target_is_occluder[i]`` is the occluder row of target i (or -1), so a
     target never hides itself. Returns a bool array [len(targets)].
+
+    Segment-versus-box uses the separating-axis test with the box's two axes and the segment's
+    normal, in each occluder's frame: a handful of array operations over [targets, 5, occluders].
     """
     n = len(targets)
     if n == 0:
         return np.zeros(0, dtype=bool)
     if len(occluders) == 0:
         return np.ones(n, dtype=bool)
-    points = np.concatenate([targets[:, None, :2], box_corners(targets)], axis=1)  # [T, 5, 2]
-    ox = occluders[:, 0]
-    oy = occluders[:, 1]
+    tc = np.cos(targets[:, 2])[:, None]
+    ts = np.sin(targets[:, 2])[:, None]
+    lx = targets[:, 3:4] * _SIGHT_POINTS[:, 0]
+    ly = targets[:, 4:5] * _SIGHT_POINTS[:, 1]
+    px = (targets[:, 0:1] + lx * tc - ly * ts)[..., None]  # [T, 5, 1]
+    py = (targets[:, 1:2] + lx * ts + ly * tc)[..., None]
     oc = np.cos(occluders[:, 2])
     os_ = np.sin(occluders[:, 2])
     hl = np.maximum(occluders[:, 3] - 0.05, 0.0)
     hw = np.maximum(occluders[:, 4] - 0.05, 0.0)
-    # eye and points in each occluder's frame: shapes [O] and [T, 5, O]
-    ex0 = (eye[0] - ox) * oc + (eye[1] - oy) * os_
-    ey0 = -(eye[0] - ox) * os_ + (eye[1] - oy) * oc
-    px = points[..., 0:1]
-    py = points[..., 1:2]
-    qx = (px - ox) * oc + (py - oy) * os_
-    qy = -(px - ox) * os_ + (py - oy) * oc
-    blocked = _segment_hits_rect(ex0, ey0, qx, qy, hl, hw)  # [T, 5, O]
+    # segment midpoint m and half-vector h, rotated into each occluder's frame
+    mx_w = 0.5 * (px + eye[0]) - occluders[:, 0]
+    my_w = 0.5 * (py + eye[1]) - occluders[:, 1]
+    hx_w = 0.5 * (px - eye[0])
+    hy_w = 0.5 * (py - eye[1])
+    mx = mx_w * oc + my_w * os_
+    my = my_w * oc - mx_w * os_
+    hx = hx_w * oc + hy_w * os_
+    hy = hy_w * oc - hx_w * os_
+    ahx = np.abs(hx)
+    ahy = np.abs(hy)
+    blocked = (np.abs(mx) <= hl + ahx) & (np.abs(my) <= hw + ahy) & (np.abs(mx * hy - my * hx) <= hl * ahy + hw * ahx)
     if target_is_occluder is not None:
         rows = np.nonzero(target_is_occluder >= 0)[0]
         blocked[rows, :, target_is_occluder[rows]] = False
     return ~np.all(np.any(blocked, axis=2), axis=1)
-
-
-def _segment_hits_rect(x0: np.ndarray, y0: np.ndarray, x1: np.ndarray, y1: np.ndarray,
-                       hl: np.ndarray, hw: np.ndarray) -> np.ndarray:
-    """Liang-Barsky clip of segments (x0,y0)->(x1,y1) against axis-aligned [-hl,hl]x[-hw,hw]."""
-    dx = x1 - x0
-    dy = y1 - y0
-    t_lo = np.zeros(np.broadcast(x1, hl).shape)
-    t_hi = np.ones_like(t_lo)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for d, p0, h in ((dx, x0, hl), (dy, y0, hw)):
-            inv = 1.0 / d
-            ta = (-h - p0) * inv
-            tb = (h - p0) * inv
-            t_near = np.minimum(ta, tb)
-            t_far = np.maximum(ta, tb)
-            parallel = d == 0
-            inside = np.abs(p0) <= h
-            t_near = np.where(parallel, np.where(inside, -np.inf, np.inf), t_near)
-            t_far = np.where(parallel, np.where(inside, np.inf, -np.inf), t_far)
-            t_lo = np.maximum(t_lo, t_near)
-            t_hi = np.minimum(t_hi, t_far)
-    return t_lo < t_hi
 
 
 @dataclass(frozen=True)

@@ -155,7 +155,7 @@ SPECS: dict[str, ScenarioSpec] = {
         ego_speed=18.0,
         goal_x=0.0,  # obstacle-relative, see plan
         time_limit=35.0,
-        description="Three lanes; a stopped vehicle appears ahead in the ego's middle lane 1.3-2.6 s away "
+        description="Three lanes; a stopped vehicle appears ahead in the ego's middle lane 1.0-2.2 s away "
         "while both neighbouring lanes carry traffic: brake, swerve left or swerve right.",
         inflow_lanes=(0, 1, 2),
     ),
@@ -170,16 +170,16 @@ SPECS: dict[str, ScenarioSpec] = {
         goal_x=0.0,  # pedestrian-relative, see plan
         time_limit=30.0,
         description="Urban two-lane street with cars parked at the right curb; a pedestrian steps out "
-        "from behind one when the ego is 2-3.2 s away and is hidden until the line of sight clears.",
+        "from behind one when the ego is 1.5-2.8 s away and is hidden until the line of sight clears.",
     ),
 }
 
 # scenario-specific constants
 MERGE_RAMP_START_S = 70.0  # ego start, metres along the ramp lane
 TRILEMMA_OBSTACLE_X = (260.0, 320.0)
-TRILEMMA_REVEAL_TTC = (1.3, 2.6)
+TRILEMMA_REVEAL_TTC = (1.0, 2.2)
 PED_X = (190.0, 230.0)
-PED_TRIGGER_TTC = (2.0, 3.2)
+PED_TRIGGER_TTC = (1.5, 2.8)
 PED_SPEED = (1.2, 1.8)
 PARKED_Y = -1.2  # parked cars' centre line on the curb strip y in [-2.4, 0]
 

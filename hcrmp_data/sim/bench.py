@@ -1,0 +1,113 @@
+"""``hcrmp-data bench env``: env steps/s against raw libsumo on the same network and traffic.
+
+Both sides run the same episodes (same traffic plans, same SUMO options, same episode lengths,
+resets included) in fresh spawned processes, one at a time, so each has one core to itself.
+The env is driven by the scripted driver, whose own time is excluded; the raw baseline moves the
+ego at constant speed with the same ``moveToXY`` + ``setPreviousSpeed`` calls and does nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from hcrmp_data.seeding import derive_seed
+from hcrmp_data.sim.scenarios import SCENARIOS
+
+
+def _in_fresh_process(fn, *args):  # noqa: ANN001, ANN202
+    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+        return pool.submit(fn, *args).result()
+
+
+def env_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> dict:
+    """Time env.reset/env.step over the episodes; returns steps, seconds and episode lengths."""
+    from hcrmp_data.seeding import pin_threads
+    from hcrmp_data.sim.registration import make_env
+    from hcrmp_data.sim.scripted import ScriptedDriver
+
+    pin_threads(1)
+    env = make_env(scenario, density, log_dir=log_dir)
+    driver = ScriptedDriver()
+    lengths, vehicles, spent = [], [], 0.0
+    try:
+        for seed in seeds:
+            t0 = time.perf_counter()
+            obs, _ = env.reset(seed=seed)
+            spent += time.perf_counter() - t0
+            driver.reset()
+            n, done = 0, False
+            while not done:
+                action = driver(obs)
+                t0 = time.perf_counter()
+                obs, _, terminated, truncated, _ = env.step(action)
+                spent += time.perf_counter() - t0
+                n += 1
+                done = terminated or truncated
+                if n % 50 == 0:
+                    vehicles.append(env.unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
+            lengths.append(n)
+    finally:
+        env.close()
+    return {"steps": sum(lengths), "seconds": spent, "lengths": lengths,
+            "vehicles": sum(vehicles) / max(len(vehicles), 1)}
+
+
+def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int], log_dir: str) -> dict:
+    """Raw libsumo: same plans and options, the ego moved at constant speed, no observation or reward."""
+    from hcrmp_data.sim.geometry import road_geometry
+    from hcrmp_data.sim.networks import net_path
+    from hcrmp_data.sim.scenarios import SPECS, ego_start_pose, make_plan
+    from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_options
+
+    spec = SPECS[scenario]
+    net = net_path(scenario)
+    geometry = road_geometry(str(net))
+    session = SumoSession()
+    log = Path(log_dir) / f"sumo-bench-raw-{scenario}.log"
+    spent = 0.0
+    try:
+        for seed, n in zip(seeds, lengths, strict=True):
+            plan = make_plan(scenario, density, seed)
+            x, y, heading = ego_start_pose(spec, geometry.lane_point)
+            c, s = math.cos(heading), math.sin(heading)
+            v = spec.ego_speed
+            t0 = time.perf_counter()
+            session.start(sumo_options(net, routes_file(scenario), plan.sumo_seed), log)
+            session.populate(plan, spec.ego_route, (x + 2.25 * c, y + 2.25 * s, heading), v)
+            t = 0.0
+            for _ in range(n):
+                x += v * c * STEP_LENGTH
+                y += v * s * STEP_LENGTH
+                t += STEP_LENGTH
+                session.move_ego(x + 2.25 * c, y + 2.25 * s, heading, v)
+                session.insert_due(t)
+                session.step()
+            spent += time.perf_counter() - t0
+    finally:
+        session.close()
+    return {"steps": sum(lengths), "seconds": spent}
+
+
+def bench_env(density: str = "medium", episodes: int = 3, seed: int = 0, log_dir: Path | None = None,
+              scenarios: tuple[str, ...] = SCENARIOS) -> dict:
+    """The benchmark's JSON document (see module docstring)."""
+    log = str(log_dir or Path("."))
+    seeds = [derive_seed(seed, "bench", i) for i in range(episodes)]
+    out: dict = {"density": density, "episodes": episodes, "scenarios": {}}
+    for scenario in scenarios:
+        env = _in_fresh_process(env_worker, scenario, density, seeds, log)
+        raw = _in_fresh_process(raw_worker, scenario, density, seeds, env["lengths"], log)
+        env_rate = env["steps"] / env["seconds"]
+        raw_rate = raw["steps"] / raw["seconds"]
+        out["scenarios"][scenario] = {
+            "env_steps_per_s": round(env_rate, 1),
+            "raw_steps_per_s": round(raw_rate, 1),
+            "ratio": round(env_rate / raw_rate, 3),
+            "vehicles": round(env["vehicles"], 1),
+            "steps": env["steps"],
+        }
+    return out

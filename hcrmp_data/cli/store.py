@@ -49,19 +49,6 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
     return "\n".join(fmt.format(*r).rstrip() for r in [header, *rows])
 
 
-def _lineage(store: Any, artifact_id: str) -> dict[str, Any]:
-    if not store.exists(artifact_id):
-        return {"artifact": artifact_id, "present": False, "kind": None, "created": None, "inputs": []}
-    artifact = store.open(artifact_id)
-    return {
-        "artifact": artifact.id,
-        "present": True,
-        "kind": artifact.kind,
-        "created": artifact.created,
-        "inputs": [_lineage(store, i) for i in artifact.inputs],
-    }
-
-
 def _lineage_lines(node: dict[str, Any], prefix: str = "", last: bool = True, root: bool = True) -> list[str]:
     label = node["artifact"] + (
         f"  ({node['created']})" if node["present"] else "  (missing from this store)"
@@ -119,17 +106,7 @@ def register(group: click.Group) -> None:
 
         store = Store(obj.home)
         artifact = store.open(artifact_id)
-        lineage = (
-            _lineage(store, artifact.id)
-            if store.exists(artifact.id)
-            else {
-                "artifact": artifact.id,
-                "present": True,
-                "kind": artifact.kind,
-                "created": artifact.created,
-                "inputs": [_lineage(store, i) for i in artifact.inputs],
-            }
-        )
+        lineage = store.lineage(artifact)
         if as_json:
             emit_json(
                 {
@@ -175,69 +152,27 @@ def register(group: click.Group) -> None:
     def describe_command(obj: Context, kind: str, as_json: bool) -> None:
         """The dataset card of an artifact kind: each table's columns, types, units and frames."""
         from hcrmp_data.store import Store
-        from hcrmp_data.store.artifact import looks_like_id
-        from hcrmp_data.store.schema import load_schema_modules, registered_kinds, schemas_for
+        from hcrmp_data.store.card import dataset_card
 
-        store = Store(obj.home)
-        artifact = store.open(kind) if looks_like_id(kind) else store.latest(kind)
-        kind = artifact.kind if artifact is not None and looks_like_id(kind) else kind
-        load_schema_modules()
-        tables = [s.to_dict() for s in schemas_for(kind)]
-        source = "registered"
-        if not tables and artifact is not None:
-            source = "artifact"
-            tables = [
-                {
-                    "name": name,
-                    "description": "",
-                    "columns": [
-                        {"name": c["name"], "type": c["type"], "unit": None, "description": "", "frame": None}
-                        for c in artifact.manifest["tables"][name]["columns"]
-                    ],
-                }
-                for name in artifact.tables
-            ]
-        if not tables:
-            known = sorted(set(registered_kinds()) | set(store.kinds()))
-            raise HcrmpError(
-                f"describe: no schema registered for kind {kind!r} and no {kind} artifact to read one from; "
-                f"known kinds: {', '.join(known) or 'none'}"
-            )
-        if artifact is not None:
-            for table in tables:
-                if table["name"] in artifact.tables:
-                    table["rows"] = artifact.rows(table["name"])
-        document = {
-            "kind": kind,
-            "source": source,
-            "artifact": artifact.id if artifact is not None else None,
-            "tables": tables,
-        }
+        document = dataset_card(kind, Store(obj.home))
+        kind, tables, artifact_id = document["kind"], document["tables"], document["artifact"]
         if as_json:
             emit_json(document)
             return
-        origin = (
-            "registered schema"
-            if source == "registered"
-            else f"read from {artifact.id} (no registered schema)"
-        )
-        click.echo(f"{kind}: {origin}")
+        if document["source"] == "registered":
+            click.echo(f"{kind}: registered schema")
+        else:
+            click.echo(f"{kind}: read from {artifact_id} (no registered schema: no units or frames)")
         for table in tables:
-            rows = f", {table['rows']:,} rows in {artifact.id}" if "rows" in table and artifact else ""
-            click.echo(
-                f"\ntable {table['name']}{rows}"
-                + (f": {table['description']}" if table["description"] else "")
-            )
+            rows = f", {table['rows']:,} rows in {artifact_id}" if "rows" in table else ""
+            about = f": {table['description']}" if table["description"] else ""
+            click.echo(f"\ntable {table['name']}{rows}{about}")
             body = [
                 [c["name"], c["type"], c["unit"] or "-", c["frame"] or "-", c["description"]]
                 for c in table["columns"]
             ]
-            click.echo(
-                "\n".join(
-                    "  " + line
-                    for line in _table(body, ["COLUMN", "TYPE", "UNIT", "FRAME", "DESCRIPTION"]).splitlines()
-                )
-            )
+            card = _table(body, ["COLUMN", "TYPE", "UNIT", "FRAME", "DESCRIPTION"])
+            click.echo("\n".join("  " + line for line in card.splitlines()))
 
     @group.command("gc")
     @click.option("--unreachable", is_flag=True, help="Also remove artifacts no kept root was built from.")

@@ -162,6 +162,21 @@ class Store:
         artifacts = self.list(kind)
         return artifacts[-1] if artifacts else None
 
+    def lineage(self, artifact: Artifact | str) -> dict[str, Any]:
+        """The tree of what an artifact was built from: ``{"artifact", "present", "kind", "created",
+        "inputs": [...]}``; inputs missing from this store are leaves with ``present: False``."""
+        if isinstance(artifact, str):
+            if not self.exists(artifact):
+                return {"artifact": artifact, "present": False, "kind": None, "created": None, "inputs": []}
+            artifact = self.open(artifact)
+        return {
+            "artifact": artifact.id,
+            "present": True,
+            "kind": artifact.kind,
+            "created": artifact.created,
+            "inputs": [self.lineage(i) for i in artifact.inputs],
+        }
+
     def kinds(self) -> list[str]:
         """Kinds with at least one finished artifact."""
         return sorted({a.kind for a in self.list()})

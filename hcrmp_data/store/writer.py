@@ -201,10 +201,18 @@ class ArtifactWriter:
     # -- internals -------------------------------------------------------------------------------
 
     def _load_sidecar(self) -> dict[str, dict[str, Any]]:
+        """Tables written by an earlier, killed run: from the sidecar, or from a manifest written
+        just before the kill (finalize removes the sidecar after writing the manifest)."""
         try:
             return dict(json.loads(self._sidecar.read_text(encoding="utf-8")))
         except (FileNotFoundError, json.JSONDecodeError):
+            pass
+        try:
+            tables = json.loads((self.dir / MANIFEST_NAME).read_text(encoding="utf-8"))["tables"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError, TypeError):
             return {}
+        keep = ("files", "sort_by", "row_group_size")
+        return {name: {k: entry[k] for k in keep} for name, entry in tables.items()}
 
     def _save_sidecar(self) -> None:
         partial = self._sidecar.with_name(self._sidecar.name + PARTIAL_SUFFIX)

@@ -271,3 +271,17 @@ def test_concurrent_build_of_the_same_id_is_refused(store: Store) -> None:
 def test_store_home_defaults_like_the_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("HCRMP_HOME", str(tmp_path / "env-home"))
     assert Store().root == tmp_path / "env-home" / "artifacts"
+
+
+def test_resume_after_a_kill_between_manifest_and_rename(store: Store) -> None:
+    # The state a kill leaves after finalize() wrote the manifest but before the rename.
+    s = spec()
+    work = store.tmp_root / s.id
+    work.mkdir(parents=True)
+    first = ArtifactWriter(s, work)
+    first.write_table("steps", steps_table())
+    first.finalize({})
+    assert not store.exists(s.id)
+    assert ArtifactWriter(s, work).has_table("steps")
+    artifact, created = store.build(s, lambda w: None if w.has_table("steps") else pytest.fail("lost table"))
+    assert created and artifact.tables == ["steps"]

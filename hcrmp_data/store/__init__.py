@@ -12,6 +12,7 @@ Example:
 
 from __future__ import annotations
 
+from hcrmp_data.store.appender import TableAppender
 from hcrmp_data.store.artifact import MANIFEST_NAME, Artifact
 from hcrmp_data.store.hashing import file_hash, parquet_hash, table_hash
 from hcrmp_data.store.ids import ArtifactSpec, is_artifact_id, kind_of
@@ -26,6 +27,7 @@ __all__ = [
     "ArtifactWriter",
     "Column",
     "Store",
+    "TableAppender",
     "TableSchema",
     "file_hash",
     "is_artifact_id",

@@ -28,6 +28,8 @@ from hcrmp_data.store.schema import schema_for
 if TYPE_CHECKING:
     import pyarrow as pa
 
+    from hcrmp_data.store.appender import TableAppender
+
 DEFAULT_ROW_GROUP_ROWS = 256_000  # DuckDB parallelises per row group; ~100k-1M rows is its sweet spot
 DEFAULT_ROWS_PER_FILE = 4_000_000  # a few files of a few hundred MB, never one file per episode
 PARTIAL_SUFFIX = ".partial"
@@ -38,7 +40,7 @@ _TABLE_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_-]*$")
 SortKeys = Sequence[tuple[str, str]]
 
 
-def _fsync_file(path: Path) -> None:
+def fsync_file(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -141,24 +143,14 @@ class ArtifactWriter:
         """
         import pyarrow.parquet as pq
 
-        if not _TABLE_NAME_RE.match(name):
-            raise HcrmpError(f"table name {name!r}: use letters, digits, '_' and '-' only")
-        names = table.schema.names
-        duplicates = sorted({n for n in names if names.count(n) > 1})
-        if duplicates:
-            raise HcrmpError(f"table {name!r}: column {duplicates[0]!r} appears twice")
+        row_group_size, rows_per_file = self._check_table(
+            name, table.schema, sort_by, row_group_size, rows_per_file
+        )
         registered = schema_for(self.kind, name)
         if registered is not None:
             registered.check(table, f"artifact {self.id}")
         if sort_by:
-            unknown = [key for key, _ in sort_by if key not in names]
-            if unknown:
-                raise HcrmpError(f"table {name!r}: sort key {unknown[0]!r} is not a column")
             table = table.sort_by([(key, order) for key, order in sort_by])
-        row_group_size = row_group_size or DEFAULT_ROW_GROUP_ROWS
-        rows_per_file = rows_per_file or DEFAULT_ROWS_PER_FILE
-        if row_group_size < 1 or rows_per_file < 1:
-            raise HcrmpError(f"table {name!r}: row_group_size and rows_per_file must be >= 1")
 
         self._remove_table_files(name)
         if table.num_rows <= rows_per_file:
@@ -179,16 +171,38 @@ class ArtifactWriter:
                 compression=compression,
                 write_statistics=True,
             )
-            _fsync_file(partial)
+            fsync_file(partial)
             os.replace(partial, target)
             written.append(target)
-        self._tables[name] = {
-            "files": [relpath for relpath, _ in slices],
-            "sort_by": [list(k) for k in sort_by] if sort_by else None,
-            "row_group_size": row_group_size,
-        }
-        self._save_sidecar()
+        self._register_table(name, [relpath for relpath, _ in slices], sort_by, row_group_size)
         return written
+
+    def table_writer(
+        self,
+        name: str,
+        schema: pa.Schema,
+        sort_by: SortKeys | None = None,
+        row_group_size: int | None = None,
+        rows_per_file: int | None = None,
+        compression: str = "zstd",
+    ) -> TableAppender:
+        """Stream a table too big to hold in memory, e.g. episode by episode, into the same layout.
+
+        Use as a context manager and call ``.write(table_or_batch)``; rows must arrive already in
+        ``sort_by`` order (checked: an out-of-order append is an error, never a silent re-sort). The
+        files, row groups and hashes equal those of ``write_table`` on the concatenated rows. The
+        table counts as written (``has_table``) only after the ``with`` block exits cleanly.
+        """
+        from hcrmp_data.store.appender import TableAppender
+
+        row_group_size, rows_per_file = self._check_table(
+            name, schema, sort_by, row_group_size, rows_per_file
+        )
+        registered = schema_for(self.kind, name)
+        if registered is not None:
+            registered.check(schema.empty_table(), f"artifact {self.id}")
+        self._remove_table_files(name)
+        return TableAppender(self, name, schema, sort_by, row_group_size, rows_per_file, compression)
 
     def set_summary(self, summary: Mapping[str, Any]) -> None:
         """Merge stage figures (metrics, counts) into the manifest's ``summary``; must be JSON-able."""
@@ -199,6 +213,39 @@ class ArtifactWriter:
             raise HcrmpError(f"artifact {self.id}: summary is not JSON-able without NaN ({exc})") from exc
 
     # -- internals -------------------------------------------------------------------------------
+
+    def _check_table(
+        self,
+        name: str,
+        schema: pa.Schema,
+        sort_by: SortKeys | None,
+        row_group_size: int | None,
+        rows_per_file: int | None,
+    ) -> tuple[int, int]:
+        if not _TABLE_NAME_RE.match(name):
+            raise HcrmpError(f"table name {name!r}: use letters, digits, '_' and '-' only")
+        names = schema.names
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise HcrmpError(f"table {name!r}: column {duplicates[0]!r} appears twice")
+        unknown = [key for key, _ in sort_by or () if key not in names]
+        if unknown:
+            raise HcrmpError(f"table {name!r}: sort key {unknown[0]!r} is not a column")
+        row_group_size = row_group_size or DEFAULT_ROW_GROUP_ROWS
+        rows_per_file = rows_per_file or DEFAULT_ROWS_PER_FILE
+        if row_group_size < 1 or rows_per_file < 1:
+            raise HcrmpError(f"table {name!r}: row_group_size and rows_per_file must be >= 1")
+        return row_group_size, rows_per_file
+
+    def _register_table(
+        self, name: str, files: list[str], sort_by: SortKeys | None, row_group_size: int
+    ) -> None:
+        self._tables[name] = {
+            "files": files,
+            "sort_by": [list(k) for k in sort_by] if sort_by else None,
+            "row_group_size": row_group_size,
+        }
+        self._save_sidecar()
 
     def _load_sidecar(self) -> dict[str, dict[str, Any]]:
         """Tables written by an earlier, killed run: from the sidecar, or from a manifest written
@@ -249,7 +296,7 @@ class ArtifactWriter:
         table_of = {f: t for t, e in self._tables.items() if self.has_table(t) for f in e["files"]}
         for path in self._content_files():
             rel = path.relative_to(self.dir).as_posix()
-            _fsync_file(path)
+            fsync_file(path)
             entry: dict[str, Any] = {"path": rel, "bytes": path.stat().st_size}
             if path.suffix == ".parquet":
                 digest, rows = hashing.parquet_hash(path)

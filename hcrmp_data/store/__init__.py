@@ -3,11 +3,13 @@
 Stages only produce content; the store gives it a deterministic id, writes it atomically with a
 manifest, and reads it back with format checks. See docs/store.md for the layout and policies.
 
-Example:
-    >>> from hcrmp_data.store import ArtifactSpec, Store
-    >>> spec = ArtifactSpec(kind="kb", format_version=1, impl_version=1, config={"dim": 384})
-    >>> artifact, created = Store(home).build(spec, lambda w: w.write_table("chunks", table))
-    >>> artifact.table("chunks")
+Example (see docs/store.md for more)::
+
+    from hcrmp_data.store import ArtifactSpec, Store, open_artifact
+
+    spec = ArtifactSpec(kind="kb", format_version=1, impl_version=1, config={"dim": 384})
+    artifact, created = Store(home).build(spec, lambda writer: writer.write_table("chunks", table))
+    chunks = open_artifact(artifact.id, home).require_format(1, "hcrmp-data build-kb").table("chunks")
 """
 
 from __future__ import annotations

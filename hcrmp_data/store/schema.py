@@ -8,9 +8,9 @@ for a table, ``writer.write_table`` checks the table against it, so the card can
 from __future__ import annotations
 
 import importlib
-import pkgutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.errors import HcrmpError
@@ -116,19 +116,19 @@ def registered_kinds() -> list[str]:
 
 
 def load_schema_modules() -> list[str]:
-    """Import every ``hcrmp_data.<area>.schemas`` module so their schemas are registered."""
+    """Import every ``hcrmp_data/<area>/schemas.py`` so their schemas are registered.
+
+    Areas are found by directory, not by ``pkgutil``, so an area without ``__init__.py`` (a namespace
+    package) is not silently left out of the dataset card.
+    """
     import hcrmp_data
 
     loaded = []
-    for info in pkgutil.iter_modules(hcrmp_data.__path__):
-        if not info.ispkg:
-            continue
-        name = f"hcrmp_data.{info.name}.{SCHEMA_MODULE}"
-        try:
+    for base in hcrmp_data.__path__:
+        for area in sorted(Path(base).iterdir()):
+            if not (area / f"{SCHEMA_MODULE}.py").is_file() or not area.name.isidentifier():
+                continue
+            name = f"hcrmp_data.{area.name}.{SCHEMA_MODULE}"
             importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-            continue
-        loaded.append(name)
+            loaded.append(name)
     return loaded

@@ -36,8 +36,9 @@ def home(tmp_path: Path) -> Path:
 @pytest.fixture
 def built(home: Path) -> dict[str, str]:
     store = Store(home)
-    kb, _ = store.build(ArtifactSpec("kb", 1, 1, {"dim": 4}, determinism="exact"), _steps)
-    ro, _ = store.build(ArtifactSpec("rollout", 1, 1, {"seed": 3}, inputs=(kb.id,)), _steps)
+    # Kinds no area registers a schema for, so the tests own the registry entries they touch.
+    kb, _ = store.build(ArtifactSpec("clitest_kb", 1, 1, {"dim": 4}, determinism="exact"), _steps)
+    ro, _ = store.build(ArtifactSpec("clitest_rollout", 1, 1, {"seed": 3}, inputs=(kb.id,)), _steps)
     return {"kb": kb.id, "rollout": ro.id}
 
 
@@ -66,7 +67,7 @@ def test_ls_text_and_json(home: Path, built: dict[str, str]) -> None:
         "inputs",
         "content_hash",
     }
-    code, out, _ = run(home, "ls", "rollout", "--json")
+    code, out, _ = run(home, "ls", "clitest_rollout", "--json")
     [only] = json.loads(out)
     assert (
         only["artifact"] == built["rollout"]
@@ -91,7 +92,7 @@ def test_show_text_and_json(home: Path, built: dict[str, str]) -> None:
 
 def test_describe_registered_and_inferred(home: Path, built: dict[str, str]) -> None:
     register_schema(
-        "rollout",
+        "clitest_rollout",
         TableSchema(
             "steps",
             [
@@ -102,7 +103,7 @@ def test_describe_registered_and_inferred(home: Path, built: dict[str, str]) -> 
         ),
     )
     try:
-        doc = json.loads(run(home, "describe", "rollout", "--json")[1])
+        doc = json.loads(run(home, "describe", "clitest_rollout", "--json")[1])
         assert doc["source"] == "registered" and doc["artifact"] == built["rollout"]
         [table] = doc["tables"]
         assert table["rows"] == 2 and table["columns"][1] == {
@@ -112,13 +113,13 @@ def test_describe_registered_and_inferred(home: Path, built: dict[str, str]) -> 
             "description": "ego speed",
             "frame": "ego",
         }
-        code, out, _ = run(home, "describe", "rollout")
+        code, out, _ = run(home, "describe", "clitest_rollout")
         assert code == 0 and "m/s" in out and "one row per step" in out
     finally:
-        _REGISTRY.pop("rollout", None)
+        _REGISTRY.pop("clitest_rollout", None)
     doc = json.loads(run(home, "describe", built["kb"], "--json")[1])
     assert (
-        doc["kind"] == "kb"
+        doc["kind"] == "clitest_kb"
         and doc["source"] == "artifact"
         and doc["tables"][0]["columns"][0]["type"] == "int32"
     )
@@ -175,7 +176,7 @@ def test_gc_json(home: Path, built: dict[str, str]) -> None:
     store = Store(home)
     with pytest.raises(RuntimeError):
         store.build(
-            ArtifactSpec("kb", 1, 1, {"dim": 5}), lambda w: (_ for _ in ()).throw(RuntimeError("boom"))
+            ArtifactSpec("clitest_kb", 1, 1, {"dim": 5}), lambda w: (_ for _ in ()).throw(RuntimeError("boom"))
         )
     code, out, _ = run(home, "ls")
     assert "1 unfinished build(s)" in out

@@ -36,6 +36,7 @@ INDEX_FILE = "index.faiss"
 PASSAGES_TABLE = "passages"
 INDEX_TYPE = "IndexFlatIP"
 THREADS = 1  # torch and FAISS threads while embedding and indexing
+DOCUMENT_TEMPLATE = "text+tags-v1"  # what is embedded per passage (see passage_document)
 BUILD_COMMAND = "hcrmp-data build-kb"
 
 
@@ -44,15 +45,19 @@ class KbBuildConfig:
     """What ``build-kb`` builds (also the ``[kb]`` section of a pipeline file)."""
 
     corpus: str = "kb"  # corpus folder (with passages/*.jsonl), a folder of *.jsonl, or one file
-    embedder: Literal["minilm", "hash", "openai"] = "minilm"  # which embedder makes the vectors
-    hash_dim: int = 1024  # hash embedder: number of buckets
+    embedder: Literal["minilm", "hash", "openai", "hybrid"] = "minilm"  # which embedder makes the vectors
+    hash_dim: int = 1024  # hash (and hybrid) embedder: number of buckets
+    hybrid_alpha: float = 0.7  # hybrid embedder: weight of the minilm part
     openai_base_url: str = DEFAULT_OPENAI_BASE_URL  # openai embedder: server root up to /v1
     openai_model: str = DEFAULT_OPENAI_MODEL  # openai embedder: model name
 
     def embedder_options(self) -> EmbedderOptions:
         """The embedder-specific part of this config."""
         return EmbedderOptions(
-            hash_dim=self.hash_dim, openai_base_url=self.openai_base_url, openai_model=self.openai_model
+            hash_dim=self.hash_dim,
+            openai_base_url=self.openai_base_url,
+            openai_model=self.openai_model,
+            hybrid_alpha=self.hybrid_alpha,
         )
 
 
@@ -65,9 +70,27 @@ class BuildResult:
     corpus: Corpus
 
 
+def passage_document(passage: Passage) -> str:
+    """The text embedded for a passage: its rule followed by its topic tags in words.
+
+    The tags are curated metadata naming the situation a rule is about ("return gap", "blind spot");
+    appending them is document expansion that helps situation-style queries find legal-style text.
+    """
+    topics = ", ".join(tag.replace("_", " ") for tag in passage.tags)
+    return f"{passage.text} Topics: {topics}."
+
+
+def normalise_query(text: str) -> str:
+    """Query text as embedded: snake_case and key=value renderings become words.
+
+    "scenario=occluded_pedestrian; ego_speed_bin=3" -> "scenario occluded pedestrian; ego speed bin 3".
+    """
+    return " ".join(text.replace("_", " ").replace("=", " ").split())
+
+
 def embed_passages(embedder: Embedder, passages: tuple[Passage, ...]) -> np.ndarray:
     """Vectors for the passages in their (id) order; what both the index and ``kb eval`` use."""
-    return embedder.embed([p.text for p in passages])
+    return embedder.embed([passage_document(p) for p in passages])
 
 
 def kb_spec(corpus: Corpus, embedder: Embedder, dim: int) -> ArtifactSpec:
@@ -80,12 +103,11 @@ def kb_spec(corpus: Corpus, embedder: Embedder, dim: int) -> ArtifactSpec:
         "dim": int(dim),
         "embedder": embedder.config(),
         "index": {"type": INDEX_TYPE, "metric": "inner_product", "normalised": True},
+        "document": DOCUMENT_TEMPLATE,
         "batch_size": BATCH_SIZE,
         "threads": THREADS,
     }
-    return ArtifactSpec(
-        kind=KB_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION, config=config
-    )
+    return ArtifactSpec(kind=KB_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION, config=config)
 
 
 def passages_table(passages: tuple[Passage, ...]) -> pa.Table:

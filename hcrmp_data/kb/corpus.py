@@ -38,7 +38,17 @@ FIELDS: dict[str, str] = {
 }
 
 JURISDICTIONS: tuple[str, ...] = (
-    "international", "un", "eu", "uk", "de", "fr", "cn", "jp", "us", "au", "project",
+    "international",
+    "un",
+    "eu",
+    "uk",
+    "de",
+    "fr",
+    "cn",
+    "jp",
+    "us",
+    "au",
+    "project",
 )
 
 PASSAGES_DIR = "passages"

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
     import numpy as np
 
-EMBEDDERS: tuple[str, ...] = ("minilm", "hash", "openai")
+EMBEDDERS: tuple[str, ...] = ("minilm", "hash", "openai", "hybrid")
 BATCH_SIZE = 32  # fixed: batch composition changes padding, and padding can change the last float bits
 OPENAI_KEY_ENV = "OPENAI_API_KEY"
 DEFAULT_OPENAI_BASE_URL = "https://api.openai.com/v1"
@@ -43,6 +43,7 @@ class EmbedderOptions:
     openai_base_url: str = DEFAULT_OPENAI_BASE_URL  # openai: server root up to /v1
     openai_model: str = DEFAULT_OPENAI_MODEL  # openai: embedding model name
     openai_timeout_s: float = 30.0  # openai: per-request timeout
+    hybrid_alpha: float = 0.7  # hybrid: weight of the minilm cosine (the hash cosine gets 1 - alpha)
 
     def __post_init__(self) -> None:
         if self.hash_dim < 16:
@@ -51,6 +52,8 @@ class EmbedderOptions:
             raise EmbedderError(
                 f"--openai-base-url {self.openai_base_url!r}: expected http(s)://host[:port]/v1"
             )
+        if not 0.0 < self.hybrid_alpha < 1.0:
+            raise EmbedderError(f"hybrid_alpha={self.hybrid_alpha}: must lie strictly between 0 and 1")
         if self.openai_timeout_s <= 0:
             raise EmbedderError(f"openai_timeout_s={self.openai_timeout_s}: must be positive")
 
@@ -106,6 +109,9 @@ class HashEmbedder(Embedder):
     @property
     def revision(self) -> str:
         return f"hash-v1-blake2b-uni+bi-d{self.dim}"
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name, "revision": self.revision, "hash_dim": self.dim}
 
     def embed(self, texts: Sequence[str]) -> np.ndarray:
         import numpy as np
@@ -232,7 +238,12 @@ class OpenAIEmbedder(Embedder):
         return self.model
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "revision": self.revision, "base_url": _public_url(self.base_url)}
+        return {
+            "name": self.name,
+            "revision": self.revision,
+            "openai_base_url": _public_url(self.base_url),
+            "openai_model": self.model,
+        }
 
     def embed(self, texts: Sequence[str]) -> np.ndarray:
         import httpx
@@ -273,8 +284,7 @@ class OpenAIEmbedder(Embedder):
             ) from exc
         if response.status_code != 200:
             raise EmbedderError(
-                f"embedder 'openai': {public} answered HTTP {response.status_code}: "
-                f"{response.text[:200]!r}"
+                f"embedder 'openai': {public} answered HTTP {response.status_code}: {response.text[:200]!r}"
             )
         try:
             data = response.json()["data"]
@@ -302,6 +312,44 @@ def _public_url(url: str) -> str:
     return urlunsplit((parts.scheme, netloc, parts.path, "", ""))
 
 
+# --------------------------------------------------------------------------------------------- hybrid
+
+
+class HybridEmbedder(Embedder):
+    """Dense + lexical in one vector: ``[sqrt(a) * minilm, sqrt(1 - a) * hash]``.
+
+    Both parts are unit vectors, so the concatenation is a unit vector and its inner product with a
+    query is exactly ``a * cos_minilm + (1 - a) * cos_hash``: hybrid retrieval in one exact FAISS index.
+    """
+
+    name = "hybrid"
+
+    def __init__(self, alpha: float = 0.7, hash_dim: int = 1024) -> None:
+        self.alpha = alpha
+        self.dense = MiniLMEmbedder()
+        self.sparse = HashEmbedder(dim=hash_dim)
+        self.dim = self.dense.dim + self.sparse.dim
+
+    @property
+    def revision(self) -> str:
+        return f"alpha={self.alpha}|{self.dense.revision}|{self.sparse.revision}"
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "revision": self.revision,
+            "hybrid_alpha": self.alpha,
+            "hash_dim": self.sparse.dim,
+        }
+
+    def embed(self, texts: Sequence[str]) -> np.ndarray:
+        import numpy as np
+
+        dense = self.dense.embed(texts) * np.float32(np.sqrt(self.alpha))
+        sparse = self.sparse.embed(texts) * np.float32(np.sqrt(1.0 - self.alpha))
+        return _normalise(np.concatenate([dense, sparse], axis=1))
+
+
 # ---------------------------------------------------------------------------------------------- shared
 
 
@@ -314,6 +362,14 @@ def _normalise(matrix: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(matrix / norms, dtype=np.float32)
 
 
+def options_from_config(config: dict[str, Any]) -> EmbedderOptions:
+    """The options an artifact's recorded embedder config implies (the inverse of ``config()``)."""
+    fields = {
+        k: config[k] for k in ("hash_dim", "hybrid_alpha", "openai_base_url", "openai_model") if k in config
+    }
+    return EmbedderOptions(**fields)
+
+
 def make_embedder(name: str, options: EmbedderOptions | None = None) -> Embedder:
     """The embedder called ``name``; an unknown or uninstalled one is an error that says the fix."""
     options = options or EmbedderOptions()
@@ -323,4 +379,6 @@ def make_embedder(name: str, options: EmbedderOptions | None = None) -> Embedder
         return MiniLMEmbedder()
     if name == "openai":
         return OpenAIEmbedder(options.openai_base_url, options.openai_model, options.openai_timeout_s)
+    if name == "hybrid":
+        return HybridEmbedder(alpha=options.hybrid_alpha, hash_dim=options.hash_dim)
     raise EmbedderError(f"--embedder {name!r}: unknown embedder; choose one of {', '.join(EMBEDDERS)}")

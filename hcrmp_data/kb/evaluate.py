@@ -17,6 +17,8 @@ from typing import Any
 from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, read_jsonl
 
 QUERY_FIELDS = ("id", "text", "style", "scenario", "relevant")
+GROUP_FIELDS = ("group", "description", "passages")
+GROUPS_FILE = "groups.jsonl"  # next to the queries file; "@name" in a query's relevant list expands to it
 STYLES = ("natural", "structured")
 DEFAULT_QUERIES = Path("eval") / "queries.jsonl"  # relative to the corpus root
 
@@ -79,7 +81,12 @@ class EvalReport:
     def misses(self) -> list[dict[str, Any]]:
         """Queries with no relevant passage in the top k (what to look at when improving the corpus)."""
         return [
-            {"query": r.query.id, "text": r.query.text, "top": list(r.top), "relevant": list(r.query.relevant)}
+            {
+                "query": r.query.id,
+                "text": r.query.text,
+                "top": list(r.top),
+                "relevant": list(r.query.relevant),
+            }
             for r in self.results
             if not r.hit
         ]
@@ -96,20 +103,64 @@ class EvalReport:
         }
 
 
-def load_queries(path: str | Path, corpus: Corpus | None = None) -> list[EvalQuery]:
-    """Read and validate the eval set; relevant ids must exist in ``corpus`` when one is given."""
+def load_groups(path: str | Path, corpus: Corpus | None = None) -> dict[str, tuple[str, ...]]:
+    """Read the rule groups: passages that state the same rule (in different instruments).
+
+    Labelling a query with a group rather than with hand-picked members keeps the labels complete:
+    every restatement of a rule that answers the query counts as relevant, not only those remembered.
+    """
+    path = Path(path)
+    known = set(corpus.ids()) if corpus is not None else None
+    groups: dict[str, tuple[str, ...]] = {}
+    for where, obj in read_jsonl(path):
+        if not isinstance(obj, Mapping):
+            raise CorpusError(f"{where}: expected a JSON object per line")
+        unknown = sorted(set(obj) - set(GROUP_FIELDS))
+        if unknown:
+            raise CorpusError(f"{where}: unknown field {unknown[0]!r}; fields are {', '.join(GROUP_FIELDS)}")
+        missing = [f for f in GROUP_FIELDS if f not in obj]
+        if missing:
+            raise CorpusError(f"{where}: missing field {missing[0]!r}")
+        name, members = obj["group"], obj["passages"]
+        if not isinstance(name, str) or not name or name in groups:
+            raise CorpusError(f"{where}: field 'group': {name!r} is empty, not a string or defined twice")
+        if not isinstance(members, list) or not members or not all(isinstance(m, str) for m in members):
+            raise CorpusError(f"{where}: field 'passages': expected a non-empty list of passage ids")
+        if known is not None:
+            absent = [m for m in members if m not in known]
+            if absent:
+                raise CorpusError(
+                    f"{where}: field 'passages': {absent[0]!r} is not a passage id in the corpus"
+                )
+        groups[name] = tuple(dict.fromkeys(members))
+    return groups
+
+
+def load_queries(
+    path: str | Path, corpus: Corpus | None = None, groups: Mapping[str, Sequence[str]] | None = None
+) -> list[EvalQuery]:
+    """Read and validate the eval set; relevant ids must exist in ``corpus`` when one is given.
+
+    ``groups`` defaults to ``groups.jsonl`` next to ``path`` (when it exists); a relevant entry
+    ``"@name"`` stands for every passage of that group.
+    """
     path = Path(path)
     if not path.is_file():
         raise CorpusError(f"{path}: no such eval file; the shipped one is kb/eval/queries.jsonl")
+    if groups is None:
+        groups_path = path.parent / GROUPS_FILE
+        groups = load_groups(groups_path, corpus) if groups_path.is_file() else {}
     known = set(corpus.ids()) if corpus is not None else None
     queries: list[EvalQuery] = []
     seen: dict[str, str] = {}
     texts: dict[str, str] = {}
     passage_texts = {p.text.lower() for p in corpus.passages} if corpus is not None else set()
     for where, obj in read_jsonl(path):
-        query = _parse_query(obj, where, known)
+        query = _parse_query(obj, where, known, groups)
         if query.id in seen:
-            raise CorpusError(f"{where}: field 'id': duplicate query id {query.id!r} (first at {seen[query.id]})")
+            raise CorpusError(
+                f"{where}: field 'id': duplicate query id {query.id!r} (first at {seen[query.id]})"
+            )
         if query.text.lower() in texts:
             raise CorpusError(f"{where}: field 'text': same text as query {texts[query.text.lower()]}")
         if query.text.lower() in passage_texts:
@@ -122,7 +173,9 @@ def load_queries(path: str | Path, corpus: Corpus | None = None) -> list[EvalQue
     return queries
 
 
-def _parse_query(obj: Any, where: str, known: set[str] | None) -> EvalQuery:
+def _parse_query(
+    obj: Any, where: str, known: set[str] | None, groups: Mapping[str, Sequence[str]]
+) -> EvalQuery:
     if not isinstance(obj, Mapping):
         raise CorpusError(f"{where}: expected a JSON object per line")
     unknown = sorted(set(obj) - set(QUERY_FIELDS))
@@ -137,14 +190,25 @@ def _parse_query(obj: Any, where: str, known: set[str] | None) -> EvalQuery:
     if obj["style"] not in STYLES:
         raise CorpusError(f"{where}: field 'style': {obj['style']!r} is not one of {', '.join(STYLES)}")
     if obj["scenario"] not in SCENARIOS:
-        raise CorpusError(f"{where}: field 'scenario': {obj['scenario']!r} is not one of {', '.join(SCENARIOS)}")
+        raise CorpusError(
+            f"{where}: field 'scenario': {obj['scenario']!r} is not one of {', '.join(SCENARIOS)}"
+        )
     relevant = obj["relevant"]
     if not isinstance(relevant, list) or not relevant or not all(isinstance(r, str) for r in relevant):
         raise CorpusError(f"{where}: field 'relevant': expected a non-empty list of passage ids")
+    expanded: list[str] = []
+    for entry in relevant:
+        if entry.startswith("@"):
+            if entry[1:] not in groups:
+                raise CorpusError(f"{where}: field 'relevant': no group {entry[1:]!r} in {GROUPS_FILE}")
+            expanded.extend(groups[entry[1:]])
+        else:
+            expanded.append(entry)
     if known is not None:
-        absent = [r for r in relevant if r not in known]
+        absent = [r for r in expanded if r not in known]
         if absent:
             raise CorpusError(f"{where}: field 'relevant': {absent[0]!r} is not a passage id in the corpus")
+    relevant = expanded
     return EvalQuery(
         id=obj["id"].strip(),
         text=" ".join(obj["text"].split()),

@@ -24,7 +24,7 @@ class PriorError(ValueError):
 
 @dataclass(frozen=True)
 class WeightPrior:
-    """Per-attribute bounds on the critic weights; the feasible set is the box intersected with the simplex."""
+    """Per-attribute bounds on the critic weights; feasible set = the box intersected with the simplex."""
 
     lo: tuple[float, float, float]  # lower bound per attribute, in ATTRIBUTES order
     hi: tuple[float, float, float]  # upper bound per attribute, in ATTRIBUTES order

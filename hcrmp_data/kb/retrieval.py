@@ -24,9 +24,10 @@ from hcrmp_data.kb.build import (
     KB_KIND,
     PASSAGES_TABLE,
     embed_passages,
+    normalise_query,
 )
 from hcrmp_data.kb.corpus import Corpus, Passage
-from hcrmp_data.kb.embedders import Embedder, EmbedderOptions, make_embedder
+from hcrmp_data.kb.embedders import Embedder, EmbedderOptions, make_embedder, options_from_config
 from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
 
 if TYPE_CHECKING:
@@ -168,12 +169,8 @@ class KnowledgeBase:
                 f"artifact {artifact.id}: {len(passages)} passages, the manifest says {config['count']}; "
                 f"rebuild it with `{BUILD_COMMAND}`"
             )
-        if options is None and built_name == "openai":
-            options = EmbedderOptions(
-                openai_base_url=str(built.get("base_url")), openai_model=str(built.get("revision"))
-            )
-        if options is None and built_name == "hash":
-            options = EmbedderOptions(hash_dim=int(config["dim"]))
+        if options is None:
+            options = options_from_config(built)
         query_embedder = make_embedder(built_name, options)
         if query_embedder.revision != built.get("revision"):
             raise KbError(
@@ -197,7 +194,7 @@ class KnowledgeBase:
             raise KbError(f"-k {k}: ask for at least one passage")
         if not queries:
             return []
-        vectors = self.embedder.embed(list(queries))
+        vectors = self.embedder.embed([normalise_query(q) for q in queries])
         if vectors.shape[1] != int(self.index.d):
             raise KbError(
                 f"query vectors have dimension {vectors.shape[1]}, the index {self.index.d}: the embedder "
@@ -254,7 +251,9 @@ def _check_files(artifact: Artifact) -> None:
         try:
             got = parquet_hash(path)[0] if rel.endswith(".parquet") else file_hash(path)
         except Exception as exc:  # pyarrow raises its own error types for a corrupt file
-            raise KbError(f"{path}: unreadable ({type(exc).__name__}); rebuild it with `{BUILD_COMMAND}`") from exc
+            raise KbError(
+                f"{path}: unreadable ({type(exc).__name__}); rebuild it with `{BUILD_COMMAND}`"
+            ) from exc
         if got != entry.get("hash"):
             raise KbError(
                 f"{path}: content does not match the manifest of {artifact.id} (tampered or truncated); "
@@ -269,7 +268,9 @@ def _read_index(artifact: Artifact) -> Any:
     try:
         return faiss.read_index(str(path))
     except RuntimeError as exc:
-        raise KbError(f"{path}: FAISS cannot read the index ({exc}); rebuild it with `{BUILD_COMMAND}`") from exc
+        raise KbError(
+            f"{path}: FAISS cannot read the index ({exc}); rebuild it with `{BUILD_COMMAND}`"
+        ) from exc
 
 
 def _read_passages(artifact: Artifact) -> list[Passage]:

@@ -1,4 +1,4 @@
-"""Fixtures for the store tests: a fresh output root and small, realistic tables."""
+"""Fixtures for the store tests: a fresh output root."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Small, realistic tables and specs for the store tests."""
+"""Small, realistic tables and specs for the store tests.
+
+Kinds are prefixed `tst_` so that no area's registered schema (e.g. for `rollout`) applies to them.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +23,7 @@ def steps_table(episodes: int = 3, steps: int = 4) -> pa.Table:
     )
 
 
-def spec(kind: str = "rollout", **overrides: object) -> ArtifactSpec:
+def spec(kind: str = "tst_rollout", **overrides: object) -> ArtifactSpec:
     fields: dict[str, object] = {
         "kind": kind,
         "format_version": 1,

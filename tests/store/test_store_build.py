@@ -43,15 +43,17 @@ def test_second_build_of_same_config_is_a_noop(store: Store) -> None:
     assert created and not created_again
     assert len(calls) == 1, "the build function must not run for an existing id"
     assert first.id == again.id == spec().id
-    assert first.path == again.path == store.root / "rollout" / first.id
+    assert first.path == again.path == store.root / "tst_rollout" / first.id
     assert first.manifest == again.manifest
 
 
 def test_manifest_records_what_the_issue_asks(store: Store) -> None:
-    kb, _ = store.build(spec("kb", config={"dim": 4}), lambda w: w.write_bytes("index.faiss", b"\x00\x01"))
+    kb, _ = store.build(
+        spec("tst_kb", config={"dim": 4}), lambda w: w.write_bytes("index.faiss", b"\x00\x01")
+    )
     artifact, _ = store.build(spec(inputs=(kb.id,)), _write_steps)
     m = json.loads((artifact.path / "manifest.json").read_text())
-    assert m["id"] == artifact.id and m["kind"] == "rollout"
+    assert m["id"] == artifact.id and m["kind"] == "tst_rollout"
     assert (m["format_version"], m["impl_version"]) == (1, 1)
     assert m["config"] == {"seed": 7, "density": "high", "gamma": 0.99}
     assert m["inputs"] == [kb.id] and m["input_hashes"] == {kb.id: kb.manifest["content_hash"]}
@@ -105,30 +107,30 @@ def test_big_tables_split_into_few_files_with_row_groups(store: Store) -> None:
 
 
 def test_finding_artifacts(store: Store) -> None:
-    assert store.list() == [] and store.latest("rollout") is None
+    assert store.list() == [] and store.latest("tst_rollout") is None
     a, _ = store.build(spec(config={"seed": 1}), _write_steps)
     b, _ = store.build(spec(config={"seed": 2}), _write_steps)
-    kb, _ = store.build(spec("kb"), lambda w: w.write_bytes("x.bin", b"x"))
-    assert [x.id for x in store.list("rollout")] == sorted(
+    kb, _ = store.build(spec("tst_kb"), lambda w: w.write_bytes("x.bin", b"x"))
+    assert [x.id for x in store.list("tst_rollout")] == sorted(
         [a.id, b.id], key=lambda i: (store.open(i).created, i)
     )
     assert {x.id for x in store.list()} == {a.id, b.id, kb.id}
-    assert store.latest("kb") == kb
-    assert store.exists(a.id) and not store.exists("rollout-0000000000000000")
+    assert store.latest("tst_kb") == kb
+    assert store.exists(a.id) and not store.exists("tst_tst_rollout-0000000000000000")
     assert store.open(a.id[:-2]).id == a.id  # a unique prefix is enough
     assert store.open(str(a.path)) == a
     assert open_artifact(a.id, home=store.home) == a
 
 
 def test_unknown_ids_and_ambiguous_prefixes_are_explained(store: Store) -> None:
-    with pytest.raises(HcrmpError, match="no artifact 'rollout-00' under .*hcrmp-data ls"):
-        store.open("rollout-00")
+    with pytest.raises(HcrmpError, match="no artifact 'tst_rollout-00' under .*hcrmp-data ls"):
+        store.open("tst_rollout-00")
     with pytest.raises(HcrmpError, match="no such artifact id or directory"):
         store.open("./missing/dir")
     for seed in range(40):  # enough artifacts that two share a one-hex-digit prefix
         store.build(spec(config={"seed": seed}), lambda w: None)
     with pytest.raises(HcrmpError, match="matches .* artifacts"):
-        first_digits = [a.id[:9] for a in store.list("rollout")]
+        first_digits = [a.id[: len("tst_rollout-") + 1] for a in store.list("tst_rollout")]
         store.open(max(set(first_digits), key=first_digits.count))
 
 
@@ -144,14 +146,14 @@ def test_artifacts_are_read_only(store: Store) -> None:
 
 
 def test_format_version_mismatch_names_artifact_versions_and_fix(store: Store) -> None:
-    artifact, _ = store.build(spec("kb", format_version=1), lambda w: w.write_bytes("x.bin", b"x"))
+    artifact, _ = store.build(spec("tst_kb", format_version=1), lambda w: w.write_bytes("x.bin", b"x"))
     assert artifact.require_format(1) is artifact
     with pytest.raises(HcrmpError) as older:
         artifact.require_format(2, regenerate="hcrmp-data build-kb")
     message = str(older.value)
     assert artifact.id in message and "format version 1" in message and "reads version 2" in message
     assert "regenerate it with `hcrmp-data build-kb`" in message
-    newer, _ = store.build(spec("kb", format_version=3), lambda w: w.write_bytes("x.bin", b"x"))
+    newer, _ = store.build(spec("tst_kb", format_version=3), lambda w: w.write_bytes("x.bin", b"x"))
     with pytest.raises(
         HcrmpError, match=r"format version 3, this hcrmp-data reads version 2: .*upgrade hcrmp-data"
     ):
@@ -178,7 +180,7 @@ def test_library_written_files_are_hashed(store: Store) -> None:
         target = writer.path("index/flat.faiss")
         target.write_bytes(b"\x01" * 100)
 
-    artifact, _ = store.build(spec("kb"), build)
+    artifact, _ = store.build(spec("tst_kb"), build)
     assert [f["path"] for f in artifact.files] == ["index/flat.faiss"]
     assert artifact.files[0]["bytes"] == 100
 

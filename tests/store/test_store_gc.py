@@ -40,8 +40,8 @@ def test_gc_removes_idle_temp_dirs_but_not_busy_ones(store: Store) -> None:
 
 
 def _lineage(store: Store) -> dict[str, str]:
-    kb_old, _ = store.build(spec("kb", config={"v": 1}), _blob)
-    kb, _ = store.build(spec("kb", config={"v": 2}), _blob)
+    kb_old, _ = store.build(spec("tst_kb", config={"v": 1}), _blob)
+    kb, _ = store.build(spec("tst_kb", config={"v": 2}), _blob)
     ro_old, _ = store.build(spec(config={"seed": 1}, inputs=(kb_old.id,)), _blob)
     ro, _ = store.build(spec(config={"seed": 2}, inputs=(kb.id,)), _blob)
     return {"kb_old": kb_old.id, "kb": kb.id, "ro_old": ro_old.id, "ro": ro.id}

@@ -16,8 +16,8 @@ from .helpers import spec
 def test_same_spec_same_id_and_shape() -> None:
     a, b = spec(), spec()
     assert a.id == b.id
-    assert re.fullmatch(r"rollout-[0-9a-f]{16}", a.id)
-    assert is_artifact_id(a.id) and kind_of(a.id) == "rollout"
+    assert re.fullmatch(r"tst_rollout-[0-9a-f]{16}", a.id)
+    assert is_artifact_id(a.id) and kind_of(a.id) == "tst_rollout"
 
 
 def test_known_answer_id() -> None:

@@ -26,7 +26,7 @@ CHILD = textwrap.dedent(
     from hcrmp_data.store import ArtifactSpec, Store
 
     home, marker = sys.argv[1], Path(sys.argv[2])
-    spec = ArtifactSpec(kind="rollout", format_version=1, impl_version=1,
+    spec = ArtifactSpec(kind="tst_rollout", format_version=1, impl_version=1,
                         config={"seed": 7, "density": "high", "gamma": 0.99})
 
     def build(writer):
@@ -73,7 +73,7 @@ def test_sigkill_mid_write_then_rerun_completes(tmp_path: Path) -> None:
 
     # Nothing half-written is accepted as an artifact.
     assert not store.exists(s.id)
-    assert store.list() == [] and store.latest("rollout") is None
+    assert store.list() == [] and store.latest("tst_rollout") is None
     with pytest.raises(HcrmpError, match="no artifact"):
         store.open(s.id)
     report = verify(None, store)

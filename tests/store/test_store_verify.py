@@ -23,7 +23,7 @@ def _build(writer: ArtifactWriter) -> None:
 
 
 def _pair(store: Store) -> tuple[Artifact, Artifact]:
-    kb, _ = store.build(spec("kb", config={"dim": 8}, determinism="exact"), _build)
+    kb, _ = store.build(spec("tst_kb", config={"dim": 8}, determinism="exact"), _build)
     rollout, _ = store.build(spec(inputs=(kb.id,)), _build)
     return kb, rollout
 

@@ -174,10 +174,12 @@ def test_errors_are_one_line_on_stderr(home: Path, built: dict[str, str]) -> Non
 
 def test_gc_json(home: Path, built: dict[str, str]) -> None:
     store = Store(home)
+
+    def crash(writer: ArtifactWriter) -> None:
+        raise RuntimeError("boom")
+
     with pytest.raises(RuntimeError):
-        store.build(
-            ArtifactSpec("clitest_kb", 1, 1, {"dim": 5}), lambda w: (_ for _ in ()).throw(RuntimeError("boom"))
-        )
+        store.build(ArtifactSpec("clitest_kb", 1, 1, {"dim": 5}), crash)
     code, out, _ = run(home, "ls")
     assert "1 unfinished build(s)" in out
     doc = json.loads(run(home, "gc", "--dry-run", "--json")[1])

@@ -73,7 +73,8 @@ class TableAppender:
         table = pa.Table.from_batches([data]) if isinstance(data, pa.RecordBatch) else data
         if not table.schema.equals(self.schema):
             raise HcrmpError(
-                f"table {self.name!r}: appended rows have schema {table.schema}, declared {self.schema}"
+                f"table {self.name!r}: appended rows have schema ({_schema_text(table.schema)}), "
+                f"declared ({_schema_text(self.schema)})"
             )
         if table.num_rows == 0:
             return
@@ -177,3 +178,8 @@ class TableAppender:
         fsync_file(self._partial)
         os.replace(self._partial, self._target)
         self._parts.append(self._target)
+
+
+def _schema_text(schema: pa.Schema) -> str:
+    """A schema on one line (errors are one line on stderr)."""
+    return ", ".join(f"{f.name}: {f.type}" for f in schema)

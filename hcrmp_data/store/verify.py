@@ -192,7 +192,8 @@ def check_artifact(
             else:
                 got = hashing.file_hash(file)
         except Exception as exc:  # a corrupt Parquet file raises pyarrow's own errors
-            check.problems.append(Problem(rel, f"cannot be read ({type(exc).__name__}: {exc})"))
+            reason = " ".join(str(exc).split())  # one line: failures end up in a one-line error
+            check.problems.append(Problem(rel, f"cannot be read ({type(exc).__name__}: {reason})"))
             continue
         if got != want:
             check.problems.append(Problem(rel, f"content hash differs from the manifest ({got} != {want})"))

@@ -291,7 +291,7 @@ class ArtifactWriter:
         return files
 
     def finalize(self, input_hashes: Mapping[str, str]) -> dict[str, Any]:
-        """Hash every file, then write ``manifest.json`` last; returns the manifest."""
+        """Hash every file, then write ``manifest.json`` last; returns the manifest (Store.build calls it)."""
         entries = []
         table_of = {f: t for t, e in self._tables.items() if self.has_table(t) for f in e["files"]}
         for path in self._content_files():
@@ -343,11 +343,11 @@ class ArtifactWriter:
             },
         }
         text = json.dumps(manifest, indent=2, sort_keys=False, allow_nan=False) + "\n"
-        self.write_bytes_internal(MANIFEST_NAME, text.encode("utf-8"))
+        self._write_internal(MANIFEST_NAME, text.encode("utf-8"))
         self._sidecar.unlink(missing_ok=True)  # store bookkeeping never ships in the artifact
         return manifest
 
-    def write_bytes_internal(self, name: str, data: bytes) -> None:
+    def _write_internal(self, name: str, data: bytes) -> None:
         """Atomic write of a store-owned file (the manifest) into the temp directory."""
         target = self.dir / name
         partial = target.with_name(target.name + PARTIAL_SUFFIX)

@@ -59,9 +59,11 @@ def bench_group() -> None:
 @click.option("--episodes", default=3, show_default=True, type=click.IntRange(min=1),
               help="Episodes per scenario (resets are included in the timing).")
 @click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--rounds", default=3, show_default=True, type=click.IntRange(min=1),
+              help="Alternating env/raw pairs per scenario; medians are reported.")
 @json_option
 @click.pass_obj
-def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, as_json: bool) -> None:
+def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, rounds: int, as_json: bool) -> None:
     """Env steps/s per scenario next to raw libsumo on the same network and traffic.
 
     Each measurement runs alone in a fresh process on one core. Raw libsumo uses the same SUMO
@@ -69,15 +71,16 @@ def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, as_json:
     """
     from hcrmp_data.sim.bench import bench_env
 
-    result = bench_env(density=density, episodes=episodes, seed=seed, log_dir=logs_dir(ctx.home))
+    result = bench_env(density=density, episodes=episodes, seed=seed, log_dir=logs_dir(ctx.home), rounds=rounds)
     if as_json:
         emit_json(result)
         return
-    click.echo(f"| scenario | env steps/s | raw libsumo steps/s | ratio | vehicles |  (density {density})")
+    click.echo(f"density {density}, {episodes} episodes, medians of {rounds} alternating rounds")
+    click.echo("| scenario | env steps/s | raw libsumo steps/s | ratio (min) | vehicles |")
     click.echo("|---|---|---|---|---|")
     for name, r in result["scenarios"].items():
         click.echo(f"| {name} | {r['env_steps_per_s']:.0f} | {r['raw_steps_per_s']:.0f} | {r['ratio']:.2f} "
-                   f"| {r['vehicles']:.0f} |")
+                   f"({r['ratio_min']:.2f}) | {r['vehicles']:.0f} |")
 
 
 def register(group: click.Group) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -93,20 +94,29 @@ def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int]
 
 
 def bench_env(density: str = "medium", episodes: int = 3, seed: int = 0, log_dir: Path | None = None,
-              scenarios: tuple[str, ...] = SCENARIOS) -> dict:
-    """The benchmark's JSON document (see module docstring)."""
+              scenarios: tuple[str, ...] = SCENARIOS, rounds: int = 3) -> dict:
+    """The benchmark's JSON document: medians over ``rounds`` alternating env/raw pairs per scenario.
+
+    Shared machines drift; alternating A B A B and quoting the median of the pairwise ratios keeps a
+    burst of load on one side from deciding the ratio.
+    """
     log = str(log_dir or Path("."))
     seeds = [derive_seed(seed, "bench", i) for i in range(episodes)]
-    out: dict = {"density": density, "episodes": episodes, "scenarios": {}}
+    out: dict = {"density": density, "episodes": episodes, "rounds": rounds, "scenarios": {}}
     for scenario in scenarios:
-        env = _in_fresh_process(env_worker, scenario, density, seeds, log)
-        raw = _in_fresh_process(raw_worker, scenario, density, seeds, env["lengths"], log)
-        env_rate = env["steps"] / env["seconds"]
-        raw_rate = raw["steps"] / raw["seconds"]
+        env_rates, raw_rates, ratios = [], [], []
+        env: dict = {}
+        for _ in range(rounds):
+            env = _in_fresh_process(env_worker, scenario, density, seeds, log)
+            raw = _in_fresh_process(raw_worker, scenario, density, seeds, env["lengths"], log)
+            env_rates.append(env["steps"] / env["seconds"])
+            raw_rates.append(raw["steps"] / raw["seconds"])
+            ratios.append(env_rates[-1] / raw_rates[-1])
         out["scenarios"][scenario] = {
-            "env_steps_per_s": round(env_rate, 1),
-            "raw_steps_per_s": round(raw_rate, 1),
-            "ratio": round(env_rate / raw_rate, 3),
+            "env_steps_per_s": round(statistics.median(env_rates), 1),
+            "raw_steps_per_s": round(statistics.median(raw_rates), 1),
+            "ratio": round(statistics.median(ratios), 3),
+            "ratio_min": round(min(ratios), 3),
             "vehicles": round(env["vehicles"], 1),
             "steps": env["steps"],
         }

@@ -46,6 +46,7 @@ from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_opti
 OBSERVATION_MODES = ("vector", "vector+bev")
 _PARKED_WINDOW = observation.SENSOR_RANGE + 5.0  # m: parked cars farther along x are never read
 _CANDIDATES_PER_SLOT = 2  # visibility is decided for the 2K nearest agents (K observation slots)
+_CONTACT_RADIUS = 12.0  # m from the eye: farther boxes cannot overlap the ego (half-diagonals < 6 m)
 _PED_KIND = np.array([observation.KIND_PEDESTRIAN])
 _ACTION_TOLERANCE = 1e-6
 
@@ -221,6 +222,10 @@ class HcrmpDrivingEnv(gym.Env):
 
     # ---- internals -------------------------------------------------------------------------------
     def _check_action(self, action: Any) -> tuple[float, float]:
+        if isinstance(action, np.ndarray) and action.shape == (2,):  # the common case, without numpy calls
+            a0, a1 = action.tolist()
+            if math.isfinite(a0) and math.isfinite(a1) and abs(a0) <= 1.0 and abs(a1) <= 1.0:
+                return float(a0), float(a1)
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,):
             raise InvalidActionError(f"action must have 2 values (throttle/brake, steering), got shape {a.shape}")
@@ -280,13 +285,12 @@ class HcrmpDrivingEnv(gym.Env):
         ego = self.ego
         agents = self._session.agents()
         boxes = agents.boxes
-        n_sumo = len(boxes)
-        vel = np.stack([agents.speed * np.cos(boxes[:, 2]), agents.speed * np.sin(boxes[:, 2])], axis=1) \
-            if n_sumo else np.zeros((0, 2))
-        kinds = np.zeros(n_sumo, dtype=np.int64)
+        vel = agents.vel
+        kinds = np.zeros(len(boxes), dtype=np.int64)
         if "obstacle" in agents.ids:
             kinds[agents.ids.index("obstacle")] = observation.KIND_STATIC
         extra_boxes, extra_kinds, extra_vel = [], [], []
+        lo = 0
         if len(self._parked):
             lo, hi = np.searchsorted(self._parked[:, 0], (ego.x - _PARKED_WINDOW, ego.x + _PARKED_WINDOW))
             extra_boxes.append(self._parked[lo:hi])
@@ -298,18 +302,18 @@ class HcrmpDrivingEnv(gym.Env):
             extra_kinds.append(_PED_KIND)
             walking = self._ped_start is not None and py < self.plan.pedestrian.y_end
             extra_vel.append(np.array([[0.0, self.plan.pedestrian.speed if walking else 0.0]]))
-        parked_ids = [f"parked.{i}" for i in range(lo, hi)] if len(self._parked) else []
         if extra_boxes:
             boxes = np.concatenate([boxes, *extra_boxes])
             kinds = np.concatenate([kinds, *extra_kinds])
             vel = np.concatenate([vel, *extra_vel])
 
-        ego_box = (ego.x, ego.y, ego.heading, 0.5 * self.limits.length, 0.5 * self.limits.width)
-        hits = boxes_overlap(ego_box, boxes)
-        collided = bool(hits.any())
         eye = (ego.x + observation.EYE_FORWARD * math.cos(ego.heading),
                ego.y + observation.EYE_FORWARD * math.sin(ego.heading))
-        dist = np.hypot(boxes[:, 0] - eye[0], boxes[:, 1] - eye[1]) if len(boxes) else np.zeros(0)
+        dist = np.hypot(boxes[:, 0] - eye[0], boxes[:, 1] - eye[1])
+        near = np.nonzero(dist < _CONTACT_RADIUS)[0]  # only these can touch the ego
+        ego_box = (ego.x, ego.y, ego.heading, 0.5 * self.limits.length, 0.5 * self.limits.width)
+        hits = near[boxes_overlap(ego_box, boxes[near])]
+        collided = len(hits) > 0
         in_range = np.nonzero(dist <= observation.SENSOR_RANGE)[0]
         in_range = in_range[np.argsort(dist[in_range], kind="stable")]
         visible = np.zeros(len(boxes), dtype=bool)
@@ -343,10 +347,9 @@ class HcrmpDrivingEnv(gym.Env):
             obs: Any = {"vector": vec, "bev": bev}
         else:
             obs = vec
-        ids = agents.ids + parked_ids
         frame = {
             "collided": collided,
-            "collided_with": [ids[i] if i < len(ids) else "pedestrian" for i in np.nonzero(hits)[0]],
+            "collided_with": [_agent_name(agents.ids, lo, int(i), int(kinds[i])) for i in hits],
             "risk": risk,
             "boxes": boxes,
             "kinds": kinds,
@@ -368,6 +371,13 @@ class HcrmpDrivingEnv(gym.Env):
     def pedestrian_position(self) -> tuple[float, float] | None:
         """Where the scripted pedestrian is (None before the episode has one)."""
         return self._ped_xy
+
+
+def _agent_name(sumo_ids: list[str], parked_offset: int, row: int, kind: int) -> str:
+    """Name of row ``row`` of the combined agent table (SUMO vehicles, then parked cars, then the pedestrian)."""
+    if row < len(sumo_ids):
+        return sumo_ids[row]
+    return "pedestrian" if kind == observation.KIND_PEDESTRIAN else f"parked.{parked_offset + row - len(sumo_ids)}"
 
 
 def _risk(feats: np.ndarray, ego_length: float) -> float:

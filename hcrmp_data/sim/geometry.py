@@ -86,24 +86,26 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
     ts = np.sin(targets[:, 2])[:, None]
     lx = targets[:, 3:4] * _SIGHT_POINTS[:, 0]
     ly = targets[:, 4:5] * _SIGHT_POINTS[:, 1]
-    px = (targets[:, 0:1] + lx * tc - ly * ts)[..., None]  # [T, 5, 1]
-    py = (targets[:, 1:2] + lx * ts + ly * tc)[..., None]
+    qx = (targets[:, 0:1] - eye[0] + lx * tc - ly * ts)[..., None]  # sight vectors eye -> point, [T, 5, 1]
+    qy = (targets[:, 1:2] - eye[1] + lx * ts + ly * tc)[..., None]
     oc = np.cos(occluders[:, 2])
     os_ = np.sin(occluders[:, 2])
     hl = np.maximum(occluders[:, 3] - 0.05, 0.0)
     hw = np.maximum(occluders[:, 4] - 0.05, 0.0)
-    # segment midpoint m and half-vector h, rotated into each occluder's frame
-    mx_w = 0.5 * (px + eye[0]) - occluders[:, 0]
-    my_w = 0.5 * (py + eye[1]) - occluders[:, 1]
-    hx_w = 0.5 * (px - eye[0])
-    hy_w = 0.5 * (py - eye[1])
-    mx = mx_w * oc + my_w * os_
-    my = my_w * oc - mx_w * os_
-    hx = hx_w * oc + hy_w * os_
-    hy = hy_w * oc - hx_w * os_
+    # the eye in each occluder's frame ([O]); the segment's half-vector h and midpoint m = eye + h there
+    ex = (eye[0] - occluders[:, 0]) * oc + (eye[1] - occluders[:, 1]) * os_
+    ey = (eye[1] - occluders[:, 1]) * oc - (eye[0] - occluders[:, 0]) * os_
+    hc = 0.5 * oc
+    hs = 0.5 * os_
+    hx = qx * hc + qy * hs
+    hy = qy * hc - qx * hs
+    mx = ex + hx
+    my = ey + hy
     ahx = np.abs(hx)
     ahy = np.abs(hy)
-    blocked = (np.abs(mx) <= hl + ahx) & (np.abs(my) <= hw + ahy) & (np.abs(mx * hy - my * hx) <= hl * ahy + hw * ahx)
+    blocked = np.abs(mx) <= hl + ahx
+    blocked &= np.abs(my) <= hw + ahy
+    blocked &= np.abs(mx * hy - my * hx) <= hl * ahy + hw * ahx
     if target_is_occluder is not None:
         rows = np.nonzero(target_is_occluder >= 0)[0]
         blocked[rows, :, target_is_occluder[rows]] = False
@@ -181,24 +183,36 @@ class RoadGeometry:
         self._lane_of = np.array(lane_of)
         self._half_width = np.array([self.lanes[i]["width"] / 2 for i in lane_of])
         self._external = np.array([not self.lanes[i]["internal"] for i in lane_of])
+        self._segments = [
+            (float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(n2), float(h * h), bool(e))
+            for a, b, n2, h, e in zip(self._p0, self._d, self._len2, self._half_width, self._external, strict=True)
+        ]
 
     def locate(self, x: float, y: float) -> tuple[LanePosition, bool]:
-        """The nearest non-internal lane to (x, y), and whether the point is on any lane's surface."""
-        rx = x - self._p0[:, 0]
-        ry = y - self._p0[:, 1]
-        t = np.clip((rx * self._d[:, 0] + ry * self._d[:, 1]) / self._len2, 0.0, 1.0)
-        cx = rx - t * self._d[:, 0]
-        cy = ry - t * self._d[:, 1]
-        dist2 = cx * cx + cy * cy
-        on_road = bool(np.any(dist2 <= self._half_width**2))
-        dist2_ext = np.where(self._external, dist2, np.inf)
-        k = int(np.argmin(dist2_ext))
-        lane = self.lanes[self._lane_of[k]]
-        dx, dy = self._d[k]
-        seg_len = math.sqrt(self._len2[k])
-        cross = dx * ry[k] - dy * rx[k]  # > 0 when the point is left of the lane direction
-        local = k - lane["first_segment"]
-        along_rest = (1.0 - t[k]) * seg_len + lane["remaining"][local + 1]
+        """The nearest non-internal lane to (x, y), and whether the point is on any lane's surface.
+
+        Plain Python over the few dozen segments of our networks: faster than numpy's per-call overhead.
+        """
+        best_k, best_d2, best_t = -1, math.inf, 0.0
+        on_road = False
+        for k, (x0, y0, dx, dy, len2, hw2, external) in enumerate(self._segments):
+            rx = x - x0
+            ry = y - y0
+            t = (rx * dx + ry * dy) / len2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            cx = rx - t * dx
+            cy = ry - t * dy
+            d2 = cx * cx + cy * cy
+            if d2 <= hw2:
+                on_road = True
+            if external and d2 < best_d2:
+                best_k, best_d2, best_t = k, d2, t
+        x0, y0, dx, dy, len2, _, _ = self._segments[best_k]
+        lane = self.lanes[self._lane_of[best_k]]
+        seg_len = math.sqrt(len2)
+        cross = dx * (y - y0) - dy * (x - x0)  # > 0 when the point is left of the lane direction
+        local = best_k - lane["first_segment"]
+        along_rest = (1.0 - best_t) * seg_len + lane["remaining"][local + 1]
         to_end = min(along_rest, NO_LANE_END) if lane["ends"] else NO_LANE_END
         return (
             LanePosition(
@@ -208,7 +222,7 @@ class RoadGeometry:
                 num_lanes=lane["num_lanes"],
                 offset=cross / seg_len,
                 heading=math.atan2(dy, dx),
-                distance=math.sqrt(dist2[k]),
+                distance=math.sqrt(best_d2),
                 to_lane_end=to_end,
                 width=lane["width"],
             ),

@@ -47,7 +47,8 @@ class RewardWeights:
 
     def combine(self, rewards: Mapping[str, float]) -> float:
         """The scalar reward: weighted sum of the components."""
-        return self.safety * rewards["safety"] + self.efficiency * rewards["efficiency"] + self.comfort * rewards["comfort"]
+        return (self.safety * rewards["safety"] + self.efficiency * rewards["efficiency"]
+                + self.comfort * rewards["comfort"])
 
 
 DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)

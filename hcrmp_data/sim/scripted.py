@@ -154,7 +154,8 @@ class ScriptedDriver:
         for gap, lead_v, static in obstacles:
             gap = max(gap, 0.1)
             s0 = 0.5 if creep else (STATIC_GAP if static else p.min_gap)
-            s_star = s0 + max(0.0, v * p.time_headway + v * (v - lead_v) / (2 * math.sqrt(p.max_accel * p.comfort_decel)))
+            closing = v * (v - lead_v) / (2 * math.sqrt(p.max_accel * p.comfort_decel))
+            s_star = s0 + max(0.0, v * p.time_headway + closing)
             acc = min(acc, p.max_accel * (1.0 - (v / max(v0, 0.1)) ** 4 - (s_star / gap) ** 2))
         return max(acc, -self.limits.max_brake)
 

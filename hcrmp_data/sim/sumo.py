@@ -116,8 +116,7 @@ class AgentArrays:
 
     ids: list[str]
     boxes: np.ndarray  # [N, 5] cx, cy, heading, half_length, half_width
-    speed: np.ndarray  # [N] m/s
-    lane: np.ndarray  # [N] SUMO lane index
+    vel: np.ndarray  # [N, 2] world-frame velocity, m/s
 
 
 class SumoSession:
@@ -185,8 +184,6 @@ class SumoSession:
     def populate(self, plan: TrafficPlan, ego_route: str, ego_front: tuple[float, float, float],
                  ego_speed: float) -> None:
         """Insert the ego, the helper vehicles and the plan's traffic; run one step to place them."""
-        ls = _libsumo()
-        v = ls.vehicle
         self._sizes = {EGO: (4.5, 1.8), SHADOW: (4.5, 1.8)}
         self._special_ids = set(HELPERS)
         self._shadow_active = False
@@ -226,8 +223,7 @@ class SumoSession:
         v.setLaneChangeMode(EGO, 0)
         self.move_ego(*ego_front, ego_speed)
         v.subscribeContext(EGO, ls.constants.CMD_GET_VEHICLE_VARIABLE, CONTEXT_RANGE,
-                           [ls.constants.VAR_POSITION, ls.constants.VAR_ANGLE, ls.constants.VAR_SPEED,
-                            ls.constants.VAR_LANE_INDEX])
+                           [ls.constants.VAR_POSITION, ls.constants.VAR_ANGLE, ls.constants.VAR_SPEED])
         ls.simulationStep()
 
     def _add(self, p: VehiclePlan) -> None:
@@ -305,25 +301,24 @@ class SumoSession:
         pos_key = ls.constants.VAR_POSITION
         ang_key = ls.constants.VAR_ANGLE
         spd_key = ls.constants.VAR_SPEED
-        lane_key = ls.constants.VAR_LANE_INDEX
         ids: list[str] = []
-        rows: list[tuple[float, float, float, float, float]] = []
-        speeds: list[float] = []
-        lanes: list[int] = []
+        rows: list[tuple[float, float, float, float, float, float, float]] = []
         sizes = self._sizes
+        special = self._special_ids
+        cos, sin, radians = math.cos, math.sin, math.radians
         for vid, values in results.items():
-            if vid == EGO or vid in self._special_ids:
+            if vid == EGO or vid in special:
                 continue
             length, width = sizes.get(vid, (4.5, 1.8))
             fx, fy = values[pos_key]
-            heading = math.radians(90.0 - values[ang_key])
-            c, s = math.cos(heading), math.sin(heading)
-            rows.append((fx - 0.5 * length * c, fy - 0.5 * length * s, heading, 0.5 * length, 0.5 * width))
+            heading = radians(90.0 - values[ang_key])
+            c, s = cos(heading), sin(heading)
+            speed = values[spd_key]
+            rows.append((fx - 0.5 * length * c, fy - 0.5 * length * s, heading, 0.5 * length, 0.5 * width,
+                         speed * c, speed * s))
             ids.append(vid)
-            speeds.append(values[spd_key])
-            lanes.append(values[lane_key])
-        boxes = np.array(rows, dtype=np.float64).reshape(-1, 5)
-        return AgentArrays(ids, boxes, np.array(speeds), np.array(lanes, dtype=np.int64))
+        table = np.array(rows, dtype=np.float64).reshape(-1, 7)
+        return AgentArrays(ids, table[:, :5], table[:, 5:])
 
     def vehicle_count(self) -> int:
         """Vehicles SUMO is driving now (including the ego and its helpers)."""

@@ -34,7 +34,7 @@ def test_unknown_scenario_is_one_line_error(tmp_path) -> None:  # noqa: ANN001
 def test_bench_env_json_shape(tmp_path) -> None:  # noqa: ANN001
     from hcrmp_data.sim.bench import bench_env
 
-    out = bench_env(density="low", episodes=1, log_dir=tmp_path, scenarios=("merging",))
+    out = bench_env(density="low", episodes=1, log_dir=tmp_path, scenarios=("merging",), rounds=1)
     row = out["scenarios"]["merging"]
     assert set(row) >= {"env_steps_per_s", "raw_steps_per_s", "ratio", "vehicles"}
     assert row["env_steps_per_s"] > 0 and row["raw_steps_per_s"] > 0

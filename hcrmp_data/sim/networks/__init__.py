@@ -17,7 +17,9 @@ NETWORK_DIR = Path(__file__).resolve().parent
 NETWORK_NAMES = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
 
 # netconvert options: keep our coordinates (no offset normalisation), no U-turns, no guessed extras.
-NETCONVERT_OPTIONS = ("--no-turnarounds", "--offset.disable-normalization", "--no-warnings", "--xml-validation", "never")
+NETCONVERT_OPTIONS = (
+    "--no-turnarounds", "--offset.disable-normalization", "--no-warnings", "--xml-validation", "never",
+)
 
 
 def net_path(name: str) -> Path:

@@ -1,0 +1,38 @@
+"""The regulatory knowledge base behind HCRMP's Contextual Stability Anchor.
+
+Corpus (``kb/passages/*.jsonl``) -> validated passages with critic-weight priors -> embeddings ->
+an exact FAISS inner-product index in a KB artifact -> ``KnowledgeBase.search_batch`` for the hint
+pipeline. Nothing heavy is imported here: faiss, torch and sentence-transformers load on first use.
+"""
+
+from __future__ import annotations
+
+from hcrmp_data.kb.build import BuildResult, KbBuildConfig, build_kb
+from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, Passage, load_corpus
+from hcrmp_data.kb.embedders import EMBEDDERS, Embedder, EmbedderError, EmbedderOptions, make_embedder
+from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.retrieval import Hit, KbError, KnowledgeBase, Retrieval, open_kb
+
+__all__ = [
+    "ATTRIBUTES",
+    "EMBEDDERS",
+    "SCENARIOS",
+    "BuildResult",
+    "Corpus",
+    "CorpusError",
+    "Embedder",
+    "EmbedderError",
+    "EmbedderOptions",
+    "Hit",
+    "KbBuildConfig",
+    "KbError",
+    "KnowledgeBase",
+    "Passage",
+    "Retrieval",
+    "WeightPrior",
+    "build_kb",
+    "combine_priors",
+    "load_corpus",
+    "make_embedder",
+    "open_kb",
+]

@@ -275,204 +275,206 @@ def train(
     shuffle_rng = seeding.rng(config.seed, "ppo", "minibatches")
 
     envs = make_vector_env(env_fns, config.vector_env)
-    obs_space, act_space = envs.single_observation_space, envs.single_action_space
-    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-        raise ConfigError(f"env observation space must be a flat Box, got {obs_space}")
-    if not isinstance(act_space, gym.spaces.Box) or not (
-        np.isfinite(act_space.low).all() and np.isfinite(act_space.high).all()
-    ):
-        raise ConfigError(f"env action space must be a Box with finite bounds (Beta policy), got {act_space}")
-    obs_dim, act_dim, J = obs_space.shape[0], act_space.shape[0], config.network.frames
-    T, N, C = config.n_steps, config.n_envs, config.n_critics
+    try:
+        obs_space, act_space = envs.single_observation_space, envs.single_action_space
+        if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+            raise ConfigError(f"env observation space must be a flat Box, got {obs_space}")
+        if not isinstance(act_space, gym.spaces.Box) or not (
+            np.isfinite(act_space.low).all() and np.isfinite(act_space.high).all()
+        ):
+            raise ConfigError(f"env action space must be a Box with finite bounds (Beta policy), got {act_space}")
+        obs_dim, act_dim, J = obs_space.shape[0], act_space.shape[0], config.network.frames
+        T, N, C = config.n_steps, config.n_envs, config.n_critics
 
-    model = ActorCritic(
-        obs_dim,
-        torch.as_tensor(act_space.low, dtype=torch.float32),
-        torch.as_tensor(act_space.high, dtype=torch.float32),
-        C,
-        config.network,
-    )
-    parameters = list(model.parameters())
-    optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
-    fixed_weights = np.broadcast_to(config.weights(), (N, C))
-    eps = config.network.beta_eps
+        model = ActorCritic(
+            obs_dim,
+            torch.as_tensor(act_space.low, dtype=torch.float32),
+            torch.as_tensor(act_space.high, dtype=torch.float32),
+            C,
+            config.network,
+        )
+        parameters = list(model.parameters())
+        optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
+        fixed_weights = np.broadcast_to(config.weights(), (N, C))
+        eps = config.network.beta_eps
 
-    curve: list[CurveRow] = []
-    start_update, env_steps = 0, 0
-    env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
-    ckpt_path = Path(checkpoint_dir) / "last" if checkpoint_dir is not None else None
-    layout = {"obs_dim": obs_dim, "act_dim": act_dim, "n_critics": C, "frames": J}
-    if resume:
-        if ckpt_path is None or not ckpt_path.exists():
-            raise ConfigError(f"resume: no checkpoint at {ckpt_path}; train without resume first")
-        ckpt = load_checkpoint(ckpt_path)
-        _check_resumable(config, ckpt.config)
-        _check_layout(layout, ckpt.progress.get("layout", {}), ckpt_path)
-        model.load_state_dict(ckpt.model)
-        optimizer.load_state_dict(ckpt.optimizer)
-        restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
-        start_update, env_steps = ckpt.progress["update"], ckpt.progress["env_steps"]
-        curve = [CurveRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()})
-                 for r in ckpt.progress["curve"]]
-        env_seeds = [seeding.derive_seed(config.seed, "env", i, "resume", start_update) for i in range(N)]
+        curve: list[CurveRow] = []
+        start_update, env_steps = 0, 0
+        env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
+        ckpt_path = Path(checkpoint_dir) / "last" if checkpoint_dir is not None else None
+        layout = {"obs_dim": obs_dim, "act_dim": act_dim, "n_critics": C, "frames": J}
+        if resume:
+            if ckpt_path is None or not ckpt_path.exists():
+                raise ConfigError(f"resume: no checkpoint at {ckpt_path}; train without resume first")
+            ckpt = load_checkpoint(ckpt_path)
+            _check_resumable(config, ckpt.config)
+            _check_layout(layout, ckpt.progress.get("layout", {}), ckpt_path)
+            model.load_state_dict(ckpt.model)
+            optimizer.load_state_dict(ckpt.optimizer)
+            restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
+            start_update, env_steps = ckpt.progress["update"], ckpt.progress["env_steps"]
+            curve = [CurveRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()})
+                     for r in ckpt.progress["curve"]]
+            env_seeds = [seeding.derive_seed(config.seed, "env", i, "resume", start_update) for i in range(N)]
 
-    obs, infos = envs.reset(seed=env_seeds)
-    window = np.repeat(np.asarray(obs, dtype=np.float32)[:, None], J, axis=1)
-    episode_return = np.zeros(N)
+        obs, infos = envs.reset(seed=env_seeds)
+        window = np.repeat(np.asarray(obs, dtype=np.float32)[:, None], J, axis=1)
+        episode_return = np.zeros(N)
 
-    # Rollout storage, time-major. Per-critic arrays carry a leading critic axis.
-    b_frames = np.zeros((T, N, J, obs_dim), dtype=np.float32)
-    b_x = np.zeros((T, N, act_dim), dtype=np.float32)  # clamped Beta samples in [eps, 1 - eps]
-    b_logp = np.zeros((T, N), dtype=np.float32)
-    b_values = np.zeros((C, T, N), dtype=np.float32)
-    b_rewards = np.zeros((C, T, N), dtype=np.float64)
-    b_final_values = np.zeros((C, T, N), dtype=np.float32)  # V(real final obs), where truncated
-    b_terminated = np.zeros((T, N), dtype=bool)
-    b_truncated = np.zeros((T, N), dtype=bool)
-    b_weights = np.zeros((T, N, C), dtype=np.float64)
+        # Rollout storage, time-major. Per-critic arrays carry a leading critic axis.
+        b_frames = np.zeros((T, N, J, obs_dim), dtype=np.float32)
+        b_x = np.zeros((T, N, act_dim), dtype=np.float32)  # clamped Beta samples in [eps, 1 - eps]
+        b_logp = np.zeros((T, N), dtype=np.float32)
+        b_values = np.zeros((C, T, N), dtype=np.float32)
+        b_rewards = np.zeros((C, T, N), dtype=np.float64)
+        b_final_values = np.zeros((C, T, N), dtype=np.float32)  # V(real final obs), where truncated
+        b_terminated = np.zeros((T, N), dtype=bool)
+        b_truncated = np.zeros((T, N), dtype=bool)
+        b_weights = np.zeros((T, N, C), dtype=np.float64)
 
-    for update in range(start_update, config.n_updates):
-        t_start = time.perf_counter()
-        lr = config.learning_rate
-        if config.anneal_lr:
-            lr *= 1.0 - update / config.n_updates
-        for group in optimizer.param_groups:
-            group["lr"] = lr
+        for update in range(start_update, config.n_updates):
+            t_start = time.perf_counter()
+            lr = config.learning_rate
+            if config.anneal_lr:
+                lr *= 1.0 - update / config.n_updates
+            for group in optimizer.param_groups:
+                group["lr"] = lr
 
-        # ---- collect T steps from each env ----
-        finished: list[float] = []
-        for t in range(T):
-            weights = fixed_weights if weight_fn is None else np.asarray(weight_fn(obs, infos))
-            if weight_fn is not None:
-                if weights.shape != (N, C):
-                    raise ValueError(f"weight_fn returned shape {weights.shape}, expected {(N, C)}")
-                check_weights(weights, "weight_fn")
+            # ---- collect T steps from each env ----
+            finished: list[float] = []
+            for t in range(T):
+                weights = fixed_weights if weight_fn is None else np.asarray(weight_fn(obs, infos))
+                if weight_fn is not None:
+                    if weights.shape != (N, C):
+                        raise ValueError(f"weight_fn returned shape {weights.shape}, expected {(N, C)}")
+                    check_weights(weights, "weight_fn")
+                with torch.no_grad():
+                    frames = torch.from_numpy(window)
+                    dist = model.distribution(frames)
+                    x = dist.sample().clamp(eps, 1.0 - eps)
+                    logp = model.log_prob(dist, x)
+                    values = model.values(frames)
+                    action = model.to_env_action(x).numpy()
+                b_frames[t], b_x[t], b_logp[t], b_values[:, t], b_weights[t] = window, x, logp, values, weights
+
+                obs, reward, terminated, truncated, infos = envs.step(action)
+                done = terminated | truncated
+                b_rewards[:, t] = _component_rewards(infos, done, reward, config.reward_components)
+                b_terminated[t], b_truncated[t] = terminated, truncated
+
+                bootstrap = np.flatnonzero(truncated & ~terminated)
+                if bootstrap.size:  # value of the real final observation, in its own frame window
+                    final_obs = np.stack([infos["final_obs"][i] for i in bootstrap]).astype(np.float32)
+                    final_window = np.concatenate([window[bootstrap, 1:], final_obs[:, None]], axis=1)
+                    with torch.no_grad():
+                        b_final_values[:, t, bootstrap] = model.values(torch.from_numpy(final_window)).numpy()
+
+                episode_return += reward
+                finished.extend(episode_return[done].tolist())
+                episode_return[done] = 0.0
+                push_frame(window, np.asarray(obs, dtype=np.float32), done)
+            env_steps += T * N
+
+            # ---- per-critic GAE, then the integrated advantage ----
             with torch.no_grad():
-                frames = torch.from_numpy(window)
-                dist = model.distribution(frames)
-                x = dist.sample().clamp(eps, 1.0 - eps)
-                logp = model.log_prob(dist, x)
-                values = model.values(frames)
-                action = model.to_env_action(x).numpy()
-            b_frames[t], b_x[t], b_logp[t], b_values[:, t], b_weights[t] = window, x, logp, values, weights
+                last_values = model.values(torch.from_numpy(window)).numpy()
+            advantages, returns = gae(
+                b_rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
+                config.gamma, config.gae_lambda,
+            )
+            B = T * N
+            f_frames = torch.from_numpy(b_frames.reshape(B, J, obs_dim))
+            f_x = torch.from_numpy(b_x.reshape(B, act_dim))
+            f_logp = torch.from_numpy(b_logp.reshape(B))
+            f_values = torch.from_numpy(b_values.reshape(C, B))
+            f_returns = torch.from_numpy(returns.reshape(C, B).astype(np.float32))
+            a_int = integrate_advantages(
+                advantages.reshape(C, B), b_weights.reshape(B, C), config.normalize_advantage
+            )
+            f_adv = torch.from_numpy(a_int.astype(np.float32))
 
-            obs, reward, terminated, truncated, infos = envs.step(action)
-            done = terminated | truncated
-            b_rewards[:, t] = _component_rewards(infos, done, reward, config.reward_components)
-            b_terminated[t], b_truncated[t] = terminated, truncated
+            # ---- optimise the clipped objective and the per-critic value losses ----
+            pg_losses, v_losses, entropies, clip_fracs = [], [], [], []
+            kls: list[float] = []
+            stop = False
+            for _epoch in range(config.n_epochs):
+                kls = []
+                order = torch.from_numpy(shuffle_rng.permutation(B))
+                for start in range(0, B, config.minibatch_size):
+                    mb = order[start : start + config.minibatch_size]
+                    dist = model.distribution(f_frames[mb])
+                    logratio = model.log_prob(dist, f_x[mb]) - f_logp[mb]
+                    ratio = logratio.exp()
+                    with torch.no_grad():
+                        approx_kl = ((ratio - 1.0) - logratio).mean().item()
+                        clip_fracs.append(((ratio - 1.0).abs() > config.clip_range).float().mean().item())
+                    kls.append(approx_kl)
+                    if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
+                        stop = True
+                        break
 
-            bootstrap = np.flatnonzero(truncated & ~terminated)
-            if bootstrap.size:  # value of the real final observation, in its own frame window
-                final_obs = np.stack([infos["final_obs"][i] for i in bootstrap]).astype(np.float32)
-                final_window = np.concatenate([window[bootstrap, 1:], final_obs[:, None]], axis=1)
-                with torch.no_grad():
-                    b_final_values[:, t, bootstrap] = model.values(torch.from_numpy(final_window)).numpy()
+                    adv = f_adv[mb]
+                    pg_loss = torch.max(
+                        -adv * ratio, -adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)
+                    ).mean()
+                    new_values = model.values(f_frames[mb])  # [C, mb]
+                    v_err = (new_values - f_returns[:, mb]) ** 2
+                    if config.clip_range_vf is not None:
+                        clipped = f_values[:, mb] + (new_values - f_values[:, mb]).clamp(
+                            -config.clip_range_vf, config.clip_range_vf
+                        )
+                        v_err = torch.max(v_err, (clipped - f_returns[:, mb]) ** 2)
+                    v_loss = v_err.mean(dim=1)  # [C]
+                    entropy = dist.entropy().sum(-1).mean()
+                    loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
 
-            episode_return += reward
-            finished.extend(episode_return[done].tolist())
-            episode_return[done] = 0.0
-            push_frame(window, np.asarray(obs, dtype=np.float32), done)
-        env_steps += T * N
-
-        # ---- per-critic GAE, then the integrated advantage ----
-        with torch.no_grad():
-            last_values = model.values(torch.from_numpy(window)).numpy()
-        advantages, returns = gae(
-            b_rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
-            config.gamma, config.gae_lambda,
-        )
-        B = T * N
-        f_frames = torch.from_numpy(b_frames.reshape(B, J, obs_dim))
-        f_x = torch.from_numpy(b_x.reshape(B, act_dim))
-        f_logp = torch.from_numpy(b_logp.reshape(B))
-        f_values = torch.from_numpy(b_values.reshape(C, B))
-        f_returns = torch.from_numpy(returns.reshape(C, B).astype(np.float32))
-        a_int = integrate_advantages(
-            advantages.reshape(C, B), b_weights.reshape(B, C), config.normalize_advantage
-        )
-        f_adv = torch.from_numpy(a_int.astype(np.float32))
-
-        # ---- optimise the clipped objective and the per-critic value losses ----
-        pg_losses, v_losses, entropies, clip_fracs = [], [], [], []
-        kls: list[float] = []
-        stop = False
-        for _epoch in range(config.n_epochs):
-            kls = []
-            order = torch.from_numpy(shuffle_rng.permutation(B))
-            for start in range(0, B, config.minibatch_size):
-                mb = order[start : start + config.minibatch_size]
-                dist = model.distribution(f_frames[mb])
-                logratio = model.log_prob(dist, f_x[mb]) - f_logp[mb]
-                ratio = logratio.exp()
-                with torch.no_grad():
-                    approx_kl = ((ratio - 1.0) - logratio).mean().item()
-                    clip_fracs.append(((ratio - 1.0).abs() > config.clip_range).float().mean().item())
-                kls.append(approx_kl)
-                if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
-                    stop = True
+                    optimizer.zero_grad()
+                    loss.backward()
+                    torch.nn.utils.clip_grad_norm_(parameters, config.max_grad_norm)
+                    optimizer.step()
+                    pg_losses.append(pg_loss.item())
+                    v_losses.append(v_loss.detach().numpy())
+                    entropies.append(entropy.item())
+                if stop:
                     break
 
-                adv = f_adv[mb]
-                pg_loss = torch.max(
-                    -adv * ratio, -adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)
-                ).mean()
-                new_values = model.values(f_frames[mb])  # [C, mb]
-                v_err = (new_values - f_returns[:, mb]) ** 2
-                if config.clip_range_vf is not None:
-                    clipped = f_values[:, mb] + (new_values - f_values[:, mb]).clamp(
-                        -config.clip_range_vf, config.clip_range_vf
-                    )
-                    v_err = torch.max(v_err, (clipped - f_returns[:, mb]) ** 2)
-                v_loss = v_err.mean(dim=1)  # [C]
-                entropy = dist.entropy().sum(-1).mean()
-                loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
-
-                optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(parameters, config.max_grad_norm)
-                optimizer.step()
-                pg_losses.append(pg_loss.item())
-                v_losses.append(v_loss.detach().numpy())
-                entropies.append(entropy.item())
-            if stop:
-                break
-
-        y_var = returns.reshape(C, B).var(axis=1)
-        resid_var = (returns.reshape(C, B) - b_values.reshape(C, B)).var(axis=1)
-        explained = np.where(y_var > 0, 1.0 - resid_var / np.where(y_var > 0, y_var, 1.0), np.nan)
-        row = CurveRow(
-            update=update + 1,
-            env_steps=env_steps,
-            episodes=len(finished),
-            mean_return=float(np.mean(finished)) if finished else math.nan,
-            policy_loss=_mean(pg_losses),
-            value_loss=tuple(float(v) for v in np.mean(v_losses, axis=0)) if v_losses else (math.nan,) * C,
-            entropy=_mean(entropies),
-            approx_kl=_mean(kls),
-            clip_fraction=_mean(clip_fracs),
-            explained_variance=tuple(float(e) for e in explained),
-            learning_rate=lr,
-            steps_per_s=(T * N) / (time.perf_counter() - t_start),
-        )
-        curve.append(row)
-        if on_update is not None:
-            on_update(row)
-        if ckpt_path is not None:
-            save_checkpoint(
-                ckpt_path,
-                config=to_dict(config),
-                model=model.state_dict(),
-                optimizer=optimizer.state_dict(),
-                rng=capture_rng({"minibatches": shuffle_rng}),
-                progress={
-                    "layout": layout,
-                    "update": update + 1,
-                    "env_steps": env_steps,
-                    "curve": [r._asdict() for r in curve],
-                },
+            y_var = returns.reshape(C, B).var(axis=1)
+            resid_var = (returns.reshape(C, B) - b_values.reshape(C, B)).var(axis=1)
+            explained = np.where(y_var > 0, 1.0 - resid_var / np.where(y_var > 0, y_var, 1.0), np.nan)
+            row = CurveRow(
+                update=update + 1,
+                env_steps=env_steps,
+                episodes=len(finished),
+                mean_return=float(np.mean(finished)) if finished else math.nan,
+                policy_loss=_mean(pg_losses),
+                value_loss=tuple(float(v) for v in np.mean(v_losses, axis=0)) if v_losses else (math.nan,) * C,
+                entropy=_mean(entropies),
+                approx_kl=_mean(kls),
+                clip_fraction=_mean(clip_fracs),
+                explained_variance=tuple(float(e) for e in explained),
+                learning_rate=lr,
+                steps_per_s=(T * N) / (time.perf_counter() - t_start),
             )
-    envs.close()
-    return TrainResult(model, curve, env_steps)
+            curve.append(row)
+            if on_update is not None:
+                on_update(row)
+            if ckpt_path is not None:
+                save_checkpoint(
+                    ckpt_path,
+                    config=to_dict(config),
+                    model=model.state_dict(),
+                    optimizer=optimizer.state_dict(),
+                    rng=capture_rng({"minibatches": shuffle_rng}),
+                    progress={
+                        "layout": layout,
+                        "update": update + 1,
+                        "env_steps": env_steps,
+                        "curve": [r._asdict() for r in curve],
+                    },
+                )
+        return TrainResult(model, curve, env_steps)
+    finally:
+        envs.close()
 
 
 def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[float]:

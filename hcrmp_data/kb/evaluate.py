@@ -16,7 +16,9 @@ from typing import Any
 
 from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, read_jsonl
 
-QUERY_FIELDS = ("id", "text", "style", "scenario", "relevant")
+QUERY_FIELDS = ("id", "text", "style", "scenario", "relevant", "split")
+REQUIRED_QUERY_FIELDS = QUERY_FIELDS[:5]
+SPLITS = ("dev", "test")  # dev: used while improving the corpus; test: written later, never tuned on
 GROUP_FIELDS = ("group", "description", "passages")
 GROUPS_FILE = "groups.jsonl"  # next to the queries file; "@name" in a query's relevant list expands to it
 STYLES = ("natural", "structured")
@@ -32,6 +34,7 @@ class EvalQuery:
     style: str  # "natural" or "structured"
     scenario: str  # the env scenario it describes
     relevant: tuple[str, ...]  # ids of the passages that answer it
+    split: str = "dev"  # "dev" or "test" (held out)
 
 
 @dataclass(frozen=True)
@@ -66,8 +69,12 @@ class EvalReport:
     results: tuple[QueryResult, ...]
     seconds: dict[str, float] = field(default_factory=dict)
 
-    def metrics(self, style: str | None = None) -> dict[str, float]:
-        rows = [r for r in self.results if style is None or r.query.style == style]
+    def metrics(self, style: str | None = None, split: str | None = None) -> dict[str, float]:
+        rows = [
+            r
+            for r in self.results
+            if (style is None or r.query.style == style) and (split is None or r.query.split == split)
+        ]
         n = len(rows)
         if n == 0:
             return {"queries": 0, f"hit@{self.k}": 0.0, f"recall@{self.k}": 0.0, "mrr": 0.0}
@@ -98,6 +105,7 @@ class EvalReport:
             "k": self.k,
             **self.metrics(),
             "by_style": {s: self.metrics(s) for s in STYLES},
+            "by_split": {s: self.metrics(split=s) for s in SPLITS},
             "seconds": self.seconds,
             "misses": self.misses(),
         }
@@ -129,9 +137,7 @@ def load_groups(path: str | Path, corpus: Corpus | None = None) -> dict[str, tup
         if known is not None:
             absent = [m for m in members if m not in known]
             if absent:
-                raise CorpusError(
-                    f"{where}: field 'passages': {absent[0]!r} is not a passage id in the corpus"
-                )
+                raise CorpusError(f"{where}: field 'passages': {absent[0]!r} is not a passage id in the corpus")
         groups[name] = tuple(dict.fromkeys(members))
     return groups
 
@@ -158,9 +164,7 @@ def load_queries(
     for where, obj in read_jsonl(path):
         query = _parse_query(obj, where, known, groups)
         if query.id in seen:
-            raise CorpusError(
-                f"{where}: field 'id': duplicate query id {query.id!r} (first at {seen[query.id]})"
-            )
+            raise CorpusError(f"{where}: field 'id': duplicate query id {query.id!r} (first at {seen[query.id]})")
         if query.text.lower() in texts:
             raise CorpusError(f"{where}: field 'text': same text as query {texts[query.text.lower()]}")
         if query.text.lower() in passage_texts:
@@ -173,26 +177,25 @@ def load_queries(
     return queries
 
 
-def _parse_query(
-    obj: Any, where: str, known: set[str] | None, groups: Mapping[str, Sequence[str]]
-) -> EvalQuery:
+def _parse_query(obj: Any, where: str, known: set[str] | None, groups: Mapping[str, Sequence[str]]) -> EvalQuery:
     if not isinstance(obj, Mapping):
         raise CorpusError(f"{where}: expected a JSON object per line")
     unknown = sorted(set(obj) - set(QUERY_FIELDS))
     if unknown:
         raise CorpusError(f"{where}: unknown field {unknown[0]!r}; fields are {', '.join(QUERY_FIELDS)}")
-    missing = [f for f in QUERY_FIELDS if f not in obj]
+    missing = [f for f in REQUIRED_QUERY_FIELDS if f not in obj]
     if missing:
         raise CorpusError(f"{where}: missing field {missing[0]!r}")
+    split = obj.get("split", "dev")
+    if split not in SPLITS:
+        raise CorpusError(f"{where}: field 'split': {split!r} is not one of {', '.join(SPLITS)}")
     for name in ("id", "text", "style", "scenario"):
         if not isinstance(obj[name], str) or not obj[name].strip():
             raise CorpusError(f"{where}: field {name!r}: expected a non-empty string")
     if obj["style"] not in STYLES:
         raise CorpusError(f"{where}: field 'style': {obj['style']!r} is not one of {', '.join(STYLES)}")
     if obj["scenario"] not in SCENARIOS:
-        raise CorpusError(
-            f"{where}: field 'scenario': {obj['scenario']!r} is not one of {', '.join(SCENARIOS)}"
-        )
+        raise CorpusError(f"{where}: field 'scenario': {obj['scenario']!r} is not one of {', '.join(SCENARIOS)}")
     relevant = obj["relevant"]
     if not isinstance(relevant, list) or not relevant or not all(isinstance(r, str) for r in relevant):
         raise CorpusError(f"{where}: field 'relevant': expected a non-empty list of passage ids")
@@ -215,6 +218,7 @@ def _parse_query(
         style=obj["style"],
         scenario=obj["scenario"],
         relevant=tuple(dict.fromkeys(relevant)),
+        split=split,
     )
 
 

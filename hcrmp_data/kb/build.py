@@ -36,7 +36,7 @@ INDEX_FILE = "index.faiss"
 PASSAGES_TABLE = "passages"
 INDEX_TYPE = "IndexFlatIP"
 THREADS = 1  # torch and FAISS threads while embedding and indexing
-DOCUMENT_TEMPLATE = "text+tags-v1"  # what is embedded per passage (see passage_document)
+DOCUMENT_TEMPLATE = "situation+text+tags-v1"  # what is embedded per passage (see passage_document)
 BUILD_COMMAND = "hcrmp-data build-kb"
 
 
@@ -71,13 +71,14 @@ class BuildResult:
 
 
 def passage_document(passage: Passage) -> str:
-    """The text embedded for a passage: its rule followed by its topic tags in words.
+    """The text embedded for a passage: its situation, its rule, then its topic tags in words.
 
-    The tags are curated metadata naming the situation a rule is about ("return gap", "blind spot");
-    appending them is document expansion that helps situation-style queries find legal-style text.
+    Queries describe situations while rules read like law; the plain-language situation line and the
+    curated tags ("return gap", "blind spot") are document expansion that bridges the two registers.
     """
     topics = ", ".join(tag.replace("_", " ") for tag in passage.tags)
-    return f"{passage.text} Topics: {topics}."
+    lead = f"{passage.situation} " if passage.situation else ""
+    return f"{lead}{passage.text} Topics: {topics}."
 
 
 def normalise_query(text: str) -> str:
@@ -118,6 +119,7 @@ def passages_table(passages: tuple[Passage, ...]) -> pa.Table:
         "position": pa.array(range(len(passages)), type=pa.int32()),
         "id": pa.array([p.id for p in passages], type=pa.string()),
         "text": pa.array([p.text for p in passages], type=pa.string()),
+        "situation": pa.array([p.situation for p in passages], type=pa.string()),
         "source": pa.array([p.source for p in passages], type=pa.string()),
         "provision": pa.array([p.provision for p in passages], type=pa.string()),
         "jurisdiction": pa.array([p.jurisdiction for p in passages], type=pa.string()),

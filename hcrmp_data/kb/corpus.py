@@ -28,6 +28,7 @@ technical figures; prior: a driving or engineering prior stated by this project 
 FIELDS: dict[str, str] = {
     "id": "stable id: topic prefix, dash, three digits, e.g. 'ovt-012'; never reuse a retired id",
     "text": "the rule restated in this project's own words (40 to 900 characters, never a quotation)",
+    "situation": "optional: when the rule applies, in a driver's plain words (at most 200 characters)",
     "source": "the public instrument restated, e.g. 'UK Highway Code'",
     "provision": "article/rule/section within the source, or its section topic where unsure",
     "jurisdiction": "where the source applies: international, un, eu, uk, de, fr, cn, jp, us, au, project",
@@ -53,6 +54,8 @@ JURISDICTIONS: tuple[str, ...] = (
 
 PASSAGES_DIR = "passages"
 MIN_TEXT, MAX_TEXT = 40, 900  # MiniLM reads 256 word pieces (~1000 characters); longer text is cut off
+MAX_SITUATION = 200
+OPTIONAL_FIELDS = ("situation",)
 _ID_RE = re.compile(r"^[a-z]{2,5}-\d{3}$")
 _TAG_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -74,10 +77,11 @@ class Passage:
     tags: tuple[str, ...]  # topic tags
     scenarios: tuple[str, ...]  # subset of SCENARIOS, in SCENARIOS order
     prior: WeightPrior  # bounds on the critic weights
+    situation: str = ""  # when the rule applies, in plain words ("" when not given)
 
     def to_record(self) -> dict[str, Any]:
         """The JSON form (one corpus line); ``prior`` holds only the bounded attributes."""
-        return {
+        record: dict[str, Any] = {
             "id": self.id,
             "text": self.text,
             "source": self.source,
@@ -88,6 +92,9 @@ class Passage:
             "scenarios": list(self.scenarios),
             "prior": self.prior.to_json(),
         }
+        if self.situation:
+            record["situation"] = self.situation
+        return record
 
 
 @dataclass(frozen=True)
@@ -172,7 +179,7 @@ def parse_passage(obj: Any, where: str) -> Passage:
     unknown = sorted(set(obj) - set(FIELDS))
     if unknown:
         raise CorpusError(f"{where}: unknown field {unknown[0]!r}; fields are {', '.join(FIELDS)}")
-    missing = [name for name in FIELDS if name not in obj]
+    missing = [name for name in FIELDS if name not in obj and name not in OPTIONAL_FIELDS]
     if missing:
         raise CorpusError(f"{where}: missing field {missing[0]!r} ({FIELDS[missing[0]]})")
     pid = _string(obj, "id", where)
@@ -184,11 +191,17 @@ def parse_passage(obj: Any, where: str) -> Passage:
             f"{where}: field 'text': {len(text)} characters, expected {MIN_TEXT} to {MAX_TEXT}; "
             "state one rule per passage and split longer ones"
         )
+    situation = ""
+    if "situation" in obj:
+        situation = " ".join(_string(obj, "situation", where).split())
+        if len(situation) > MAX_SITUATION:
+            raise CorpusError(
+                f"{where}: field 'situation': {len(situation)} characters, at most {MAX_SITUATION}; "
+                "describe the situation in one short sentence"
+            )
     jurisdiction = _string(obj, "jurisdiction", where)
     if jurisdiction not in JURISDICTIONS:
-        raise CorpusError(
-            f"{where}: field 'jurisdiction': {jurisdiction!r} is not one of {', '.join(JURISDICTIONS)}"
-        )
+        raise CorpusError(f"{where}: field 'jurisdiction': {jurisdiction!r} is not one of {', '.join(JURISDICTIONS)}")
     kind = _string(obj, "kind", where)
     if kind not in KINDS:
         raise CorpusError(f"{where}: field 'kind': {kind!r} is not one of {', '.join(KINDS)}")
@@ -199,9 +212,7 @@ def parse_passage(obj: Any, where: str) -> Passage:
     scenarios = _string_list(obj, "scenarios", where)
     for scenario in scenarios:
         if scenario not in SCENARIOS:
-            raise CorpusError(
-                f"{where}: field 'scenarios': {scenario!r} is not one of {', '.join(SCENARIOS)}"
-            )
+            raise CorpusError(f"{where}: field 'scenarios': {scenario!r} is not one of {', '.join(SCENARIOS)}")
     try:
         prior = WeightPrior.from_json(obj["prior"])
     except PriorError as exc:
@@ -216,6 +227,7 @@ def parse_passage(obj: Any, where: str) -> Passage:
         tags=tuple(dict.fromkeys(tags)),
         scenarios=tuple(s for s in SCENARIOS if s in scenarios),
         prior=prior,
+        situation=situation,
     )
 
 

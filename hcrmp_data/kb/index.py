@@ -74,9 +74,7 @@ def _tie_reaches_end(scores: np.ndarray, k: int) -> bool:
 
 def _rank(scores: np.ndarray, positions: np.ndarray, k: int) -> Ranked:
     pairs = [
-        (round(float(s), TIE_DECIMALS), int(p), float(s))
-        for s, p in zip(scores, positions, strict=True)
-        if int(p) >= 0
+        (round(float(s), TIE_DECIMALS), int(p), float(s)) for s, p in zip(scores, positions, strict=True) if int(p) >= 0
     ]
     pairs.sort(key=lambda item: (-item[0], item[1]))
     top = pairs[:k]

@@ -62,6 +62,7 @@ class Hit:
             "id": p.id,
             "score": round(self.score, 6),
             "text": p.text,
+            "situation": p.situation,
             "source": p.source,
             "provision": p.provision,
             "jurisdiction": p.jurisdiction,
@@ -251,9 +252,7 @@ def _check_files(artifact: Artifact) -> None:
         try:
             got = parquet_hash(path)[0] if rel.endswith(".parquet") else file_hash(path)
         except Exception as exc:  # pyarrow raises its own error types for a corrupt file
-            raise KbError(
-                f"{path}: unreadable ({type(exc).__name__}); rebuild it with `{BUILD_COMMAND}`"
-            ) from exc
+            raise KbError(f"{path}: unreadable ({type(exc).__name__}); rebuild it with `{BUILD_COMMAND}`") from exc
         if got != entry.get("hash"):
             raise KbError(
                 f"{path}: content does not match the manifest of {artifact.id} (tampered or truncated); "
@@ -268,9 +267,7 @@ def _read_index(artifact: Artifact) -> Any:
     try:
         return faiss.read_index(str(path))
     except RuntimeError as exc:
-        raise KbError(
-            f"{path}: FAISS cannot read the index ({exc}); rebuild it with `{BUILD_COMMAND}`"
-        ) from exc
+        raise KbError(f"{path}: FAISS cannot read the index ({exc}); rebuild it with `{BUILD_COMMAND}`") from exc
 
 
 def _read_passages(artifact: Artifact) -> list[Passage]:
@@ -295,6 +292,7 @@ def _read_passages(artifact: Artifact) -> list[Passage]:
                 tags=tuple(row["tags"]),
                 scenarios=tuple(row["scenarios"]),
                 prior=prior,
+                situation=row["situation"],
             )
         )
     return passages

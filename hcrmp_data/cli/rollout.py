@@ -1,0 +1,46 @@
+"""CLI command of the rollout area: ``rollout``."""
+
+from __future__ import annotations
+
+import click
+
+from hcrmp_data.cli._common import Context, config_options, emit_artifact, json_option
+from hcrmp_data.rollout.config import RolloutConfig
+
+SCENARIO_NAMES = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
+DENSITY_NAMES = ("low", "medium", "high")
+
+
+@click.command("rollout")
+@click.option("--scenario", type=click.Choice(SCENARIO_NAMES), default=None, help="Driving condition.")
+@click.option("--density", type=click.Choice(DENSITY_NAMES), default=None, help="Traffic density.")
+@click.option("--episodes", type=click.IntRange(min=1), default=None, help="Number of episodes.")
+@click.option("--seed", type=int, default=None, help="Run seed; episode seeds derive from it.")
+@click.option("--policy", default=None, metavar="scripted|random|CHECKPOINT",
+              help="scripted (IDM + lane changes), random, or a checkpoint directory / artifact id.")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (one SUMO each).")
+@config_options(RolloutConfig, section="rollout")
+@json_option
+@click.pass_obj
+def rollout_cmd(ctx: Context, config: RolloutConfig, scenario: str | None, density: str | None, episodes: int | None, seed: int | None,
+                policy: str | None, workers: int | None, as_json: bool) -> None:
+    """Roll a policy out and write a rollout artifact (episodes, steps, agents, conditions).
+
+    \b
+    Example: hcrmp-data rollout --scenario merging --density high --episodes 20 --seed 1 --json
+    --json prints {"artifact", "path", "created", "summary"}.
+    """
+    import dataclasses
+
+    from hcrmp_data.rollout.build import build_rollout
+
+    values = {"scenario": scenario, "density": density, "episodes": episodes, "seed": seed, "policy": policy,
+              "workers": workers}
+    config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})
+    result = build_rollout(ctx.home, config)
+    emit_artifact(result.artifact, result.created, as_json, summary=result.summary)
+
+
+def register(group: click.Group) -> None:
+    """Add this area's commands to the top-level group."""
+    group.add_command(rollout_cmd)

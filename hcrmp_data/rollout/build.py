@@ -1,0 +1,135 @@
+"""The rollout stage: config, episode seeds, worker fan-out and the artifact it writes."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from hcrmp_data.errors import ConfigError
+from hcrmp_data.rollout.config import POLICIES, RolloutConfig
+from hcrmp_data.seeding import derive_seed
+
+if TYPE_CHECKING:
+    from hcrmp_data.store import Artifact
+
+ROLLOUT_KIND = "rollout"
+FORMAT_VERSION = 1  # tables episodes, steps, agents, conditions as in rollout/schemas.py
+IMPL_VERSION = 1  # bump when this stage writes other rows for the same config
+COMMAND = "hcrmp-data rollout"
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """The artifact, whether it is new, and the figures it summarises."""
+
+    artifact: Artifact
+    created: bool
+    summary: dict[str, Any]
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """Seed of episode ``episode``: the same for every policy, so rollouts of two policies are paired."""
+    return derive_seed(seed, "rollout", episode)
+
+
+def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str, Any], tuple[str, ...]]:
+    """(policy kind, checkpoint path, identity for the config, input artifact ids)."""
+    from hcrmp_data.store import Store, file_hash
+
+    if policy in POLICIES:
+        return policy, None, {"policy": policy}, ()
+    path = Path(policy)
+    if path.is_dir():
+        manifest = path / "manifest.json"
+        if not manifest.is_file():
+            raise ConfigError(f"--policy {policy}: {manifest} is missing; not a checkpoint directory")
+        return "checkpoint", str(path.resolve()), {"policy": "checkpoint", "checkpoint_manifest": file_hash(manifest)}, ()
+    store = Store(home)
+    try:
+        artifact = store.open(policy)
+    except Exception as exc:
+        raise ConfigError(
+            f"--policy {policy!r}: not scripted, random, a checkpoint directory or an artifact id under "
+            f"{store.root} ({exc})"
+        ) from exc
+    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id,)
+
+
+def build_rollout(home: str | Path, config: RolloutConfig,
+                  progress: Callable[[int], None] | None = None) -> RolloutResult:
+    """Run the episodes in spawned workers and write (or find) the rollout artifact under ``home``."""
+    import pyarrow as pa
+
+    import hcrmp_data.rollout.schemas  # noqa: F401  (registers the tables)
+    from hcrmp_data.hints.prompts import TEMPLATE_VERSION
+    from hcrmp_data.paths import logs_dir
+    from hcrmp_data.rollout.worker import RolloutJob, pin_env_threads, run_job
+    from hcrmp_data.store import ArtifactSpec, Store
+
+    pin_env_threads(1)
+    home = Path(home)
+    kind, ckpt_path, policy_identity, inputs = _resolve_policy(config.policy, home)
+    identity = {k: v for k, v in asdict(config).items() if k not in ("workers", "policy")}
+    identity.update(policy_identity, template_version=TEMPLATE_VERSION)
+    spec = ArtifactSpec(kind=ROLLOUT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION,
+                        config=identity, inputs=inputs, determinism="platform")
+    store = Store(home)
+    summary: dict[str, Any] = {}
+
+    def fill(writer: Any) -> None:
+        episodes = list(range(config.episodes))
+        n_workers = max(1, min(config.workers, len(episodes)))
+        chunks = [tuple(episodes[i::n_workers]) for i in range(n_workers)]
+        jobs = [RolloutJob(config.scenario, config.density, chunk, tuple(episode_seed(config.seed, e) for e in chunk),
+                           config.seed, kind, ckpt_path, config.hint_period, str(logs_dir(home)), TEMPLATE_VERSION)
+                for chunk in chunks]
+        results = []
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=mp.get_context("spawn")) as pool:
+            for result in pool.map(run_job, jobs):
+                results.append(result)
+                if progress:
+                    progress(result["episodes"].num_rows)
+        order = [("episode", "ascending"), ("step", "ascending")]
+        for name in ("episodes", "steps", "agents", "conditions"):
+            table = pa.concat_tables([r[name] for r in results])
+            sort = [("episode", "ascending")] if name == "episodes" else order
+            if name == "agents":
+                sort = [*order, ("agent_id", "ascending")]
+            writer.write_table(name, table, sort_by=sort)
+        summary.update(_summary(pa.concat_tables([r["episodes"] for r in results]),
+                                pa.concat_tables([r["conditions"] for r in results]), config))
+        writer.set_summary(summary)
+
+    artifact, created = store.build(spec, fill)
+    return RolloutResult(artifact, created, dict(artifact.summary))
+
+
+def _summary(episodes: Any, conditions: Any, config: RolloutConfig) -> dict[str, Any]:
+    """Outcome counts, the paper's metrics and the conditions' informativeness."""
+    from hcrmp_data.sim.metrics import METRIC_NAMES, aggregate
+
+    rows = episodes.to_pylist()
+    metrics = aggregate([{m: r[m] for m in METRIC_NAMES} | {"outcome": r["outcome"]} for r in rows])
+    outcomes: dict[str, int] = {}
+    for r in rows:
+        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+    per_episode: dict[int, set[int]] = {}
+    for ep, key in zip(conditions.column("episode").to_pylist(), conditions.column("condition_key").to_pylist(),
+                       strict=True):
+        per_episode.setdefault(ep, set()).add(key)
+    distinct = sorted(set(conditions.column("prompt_hash").to_pylist()))
+    counts = [len(v) for v in per_episode.values()]
+    return {
+        "scenario": config.scenario,
+        "density": config.density,
+        "episodes": len(rows),
+        "outcomes": dict(sorted(outcomes.items())),
+        "metrics": metrics,
+        "conditions": conditions.num_rows,
+        "distinct_conditions": len(distinct),
+        "distinct_conditions_per_episode": sum(counts) / len(counts) if counts else 0.0,
+    }

@@ -21,7 +21,7 @@ REQUIRED_QUERY_FIELDS = QUERY_FIELDS[:5]
 SPLITS = ("dev", "test")  # dev: used while improving the corpus; test: written later, never tuned on
 GROUP_FIELDS = ("group", "description", "passages")
 GROUPS_FILE = "groups.jsonl"  # next to the queries file; "@name" in a query's relevant list expands to it
-STYLES = ("natural", "structured")
+STYLES = ("natural", "structured", "rendered")  # rendered: exactly hints.conditions.describe()
 DEFAULT_QUERIES = Path("eval") / "queries.jsonl"  # relative to the corpus root
 
 

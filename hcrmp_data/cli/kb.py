@@ -153,9 +153,7 @@ def _query_options(hash_dim: int | None, base_url: str | None, model: str | None
 @click.option("--corpus", default="kb", show_default=True, help="Corpus folder or JSONL file.")
 @click.option("--queries", default=None, help="Labelled eval set (JSONL) [CORPUS/eval/queries.jsonl].")
 @click.option("-k", "k", type=click.IntRange(min=1), default=3, show_default=True, help="Cut-off rank.")
-@click.option(
-    "--misses", "show_misses", is_flag=True, help="Also list the queries with no hit (text output)."
-)
+@click.option("--misses", "show_misses", is_flag=True, help="Also list the queries with no hit (text output).")
 @_embedder_flags
 @json_option
 @click.pass_obj
@@ -208,16 +206,13 @@ def kb_eval(
         )
         return
     click.echo(f"{len(labelled)} queries over {len(loaded)} passages ({query_path}), k={k}")
-    header = (
-        f"{'embedder':<8}  {'hit@' + str(k):>6}  {'recall@' + str(k):>8}  {'mrr':>6}  natural/structured hit"
-    )
-    click.echo(header)
+    click.echo(f"{'embedder':<8}  {'hit@' + str(k):>6}  {'recall@' + str(k):>8}  {'mrr':>6}  dev / test hit@{k}")
     for report in reports:
         m = report.metrics()
-        nat, st = report.metrics("natural"), report.metrics("structured")
+        dev, test = report.metrics(split="dev"), report.metrics(split="test")
         click.echo(
             f"{report.embedder:<8}  {m[f'hit@{k}']:>6.3f}  {m[f'recall@{k}']:>8.3f}  {m['mrr']:>6.3f}  "
-            f"{nat[f'hit@{k}']:.3f}/{st[f'hit@{k}']:.3f}"
+            f"{dev[f'hit@{k}']:.3f} / {test[f'hit@{k}']:.3f}"
         )
         if show_misses:
             for miss in report.misses():

@@ -41,7 +41,8 @@ def test_build_search_eval_json(tmp_path: Path) -> None:
     assert report["queries"] >= 60 and report["passages"] >= 150
     (result,) = report["results"]
     assert result["embedder"] == "hash"
-    assert {"hit@3", "recall@3", "mrr", "by_style", "misses"} <= set(result)
+    assert {"hit@3", "recall@3", "mrr", "by_style", "by_split", "misses"} <= set(result)
+    assert set(result["by_split"]) == {"dev", "test"}
     assert 0.0 <= result["recall@3"] <= result["hit@3"] <= 1.0
 
 

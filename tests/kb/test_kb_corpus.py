@@ -117,3 +117,12 @@ def test_bad_fields_are_named(corpus_dir: Callable[..., Path], overrides: dict, 
 def test_non_object_line(corpus_dir: Callable[..., Path]) -> None:
     with pytest.raises(CorpusError, match=r"a\.jsonl:1: expected a JSON object per line, got list"):
         load_corpus(corpus_dir(["[1, 2]"]))
+
+
+def test_situation_is_optional_but_checked(corpus_dir: Callable[..., Path]) -> None:
+    ok = load_corpus(corpus_dir([make_passage(1, situation="Following a car on a wet road.")]))
+    assert ok.passages[0].situation == "Following a car on a wet road."
+    assert ok.passages[0].to_record()["situation"] == "Following a car on a wet road."
+    assert "situation" not in load_corpus(corpus_dir([make_passage(1)])).passages[0].to_record()
+    with pytest.raises(CorpusError, match=r"a\.jsonl:1: field 'situation': 201 characters"):
+        load_corpus(corpus_dir([make_passage(1, situation="x" * 201)]))

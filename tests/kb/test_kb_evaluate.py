@@ -52,7 +52,8 @@ def test_shipped_eval_set_is_valid() -> None:
     corpus = load_corpus(SHIPPED_KB)
     queries = load_queries(SHIPPED_KB / "eval" / "queries.jsonl", corpus)
     assert len(queries) >= 60
-    assert {q.style for q in queries} == {"natural", "structured"}
+    assert {q.style for q in queries} == {"natural", "structured", "rendered"}
+    assert sum(q.split == "test" for q in queries) >= 40
     assert {q.scenario for q in queries} == {"overtaking", "merging", "trilemma", "occluded_pedestrian"}
     texts = {p.text.lower() for p in corpus.passages}
     for q in queries:
@@ -94,3 +95,27 @@ def test_copied_passage_text_is_rejected(tmp_path: Path) -> None:
     row = {"id": "q1", "text": text, "style": "natural", "scenario": "merging", "relevant": [corpus.ids()[0]]}
     with pytest.raises(CorpusError, match="copies a passage"):
         load_queries(write_jsonl(tmp_path / "q.jsonl", [json.dumps(row)]), corpus)
+
+
+def test_split_and_style_are_checked(tmp_path: Path) -> None:
+    corpus = load_corpus(SHIPPED_KB)
+    row = {"id": "q1", "text": "a lane ends", "style": "rendered", "scenario": "merging", "relevant": ["mrg-008"]}
+    assert load_queries(_eval_files(tmp_path, [row]), corpus)[0].split == "dev"
+    bad = {**row, "split": "train"}
+    with pytest.raises(CorpusError, match="field 'split': 'train' is not one of dev, test"):
+        load_queries(_eval_files(tmp_path, [bad]), corpus)
+    bad = {**row, "style": "poem"}
+    with pytest.raises(CorpusError, match="field 'style': 'poem'"):
+        load_queries(_eval_files(tmp_path, [bad]), corpus)
+
+
+def test_minilm_quality_does_not_regress(minilm: object) -> None:
+    """A regression guard on the shipped corpus (docs/kb.md has the measured numbers)."""
+    from hcrmp_data.kb.retrieval import KnowledgeBase
+
+    corpus = load_corpus(SHIPPED_KB)
+    queries = load_queries(SHIPPED_KB / "eval" / "queries.jsonl", corpus)
+    report = evaluate(KnowledgeBase.from_corpus(corpus, minilm), queries)
+    dev, test = report.metrics(split="dev"), report.metrics(split="test")
+    assert dev["hit@3"] >= 0.88 and dev["recall@3"] >= 0.48
+    assert test["hit@3"] >= 0.6 and test["recall@3"] >= 0.35

@@ -142,8 +142,10 @@ def build_kb(home: str | Path, config: KbBuildConfig | None = None, **overrides:
 
     import hcrmp_data.kb.schemas  # noqa: F401  (registers the passages schema with the store)
     from hcrmp_data.kb.index import build_flat_index
+    from hcrmp_data.seeding import pin_threads
     from hcrmp_data.store import Store
 
+    pin_threads(THREADS)  # the store records (and verify checks) that builds ran on pinned threads
     config = dataclasses.replace(config or KbBuildConfig(), **overrides)
     corpus = load_corpus(config.corpus)
     embedder = make_embedder(config.embedder, config.embedder_options())

@@ -178,6 +178,12 @@ class MiniLMEmbedder(Embedder):
                     "embedder 'minilm' needs sentence-transformers: pip install sentence-transformers "
                     "(or choose --embedder hash)"
                 ) from exc
+            try:  # the per-tensor "Loading weights" bar is noise on every CLI call
+                from transformers.utils import logging as hf_logging
+
+                hf_logging.disable_progress_bar()
+            except ImportError:  # pragma: no cover - transformers comes with sentence-transformers
+                pass
             with _one_thread():
                 self._model = SentenceTransformer(str(self._model_dir), device="cpu")
         return self._model

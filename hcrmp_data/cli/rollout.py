@@ -22,8 +22,9 @@ DENSITY_NAMES = ("low", "medium", "high")
 @config_options(RolloutConfig, section="rollout")
 @json_option
 @click.pass_obj
-def rollout_cmd(ctx: Context, config: RolloutConfig, scenario: str | None, density: str | None, episodes: int | None, seed: int | None,
-                policy: str | None, workers: int | None, as_json: bool) -> None:
+def rollout_cmd(ctx: Context, config: RolloutConfig, scenario: str | None, density: str | None,
+                episodes: int | None, seed: int | None, policy: str | None, workers: int | None,
+                as_json: bool) -> None:
     """Roll a policy out and write a rollout artifact (episodes, steps, agents, conditions).
 
     \b

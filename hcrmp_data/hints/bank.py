@@ -22,7 +22,7 @@ class BankConfig:
     exact_below: int = 4096  # entries under which the numpy scan is used (exact)
     hnsw_m: int = 16  # HNSW graph degree
     ef_construction: int = 64  # HNSW build beam
-    ef_search: int = 48  # HNSW search beam
+    ef_search: int = 32  # HNSW search beam
     candidates: int = 8  # neighbours re-ranked exactly
 
 
@@ -63,9 +63,27 @@ class NearestBank:
         return pos
 
     def add_many(self, keys: np.ndarray, vectors: np.ndarray) -> None:
-        """Bulk insert (benchmarks, pre-seeding): same result as adding one by one in order."""
+        """Bulk insert (benchmarks): new keys in order, then one HNSW batch add when large.
+
+        Deterministic, but FAISS inserts a batch by graph level, so the graph can differ from adding
+        the same entries one by one; runs use ``add`` (what they received, in order).
+        """
+        fresh = []
         for key, vec in zip(keys, vectors, strict=True):
-            self.add(int(key), vec)
+            key = int(key)
+            if key in self._slot:
+                continue
+            while self._n + len(fresh) >= len(self._vectors):
+                self._vectors = np.concatenate([self._vectors, np.zeros_like(self._vectors)])
+            self._slot[key] = self._n + len(fresh)
+            self._vectors[self._n + len(fresh)] = vec
+            fresh.append(key)
+        start = self._n
+        self._n += len(fresh)
+        if self._hnsw is not None:
+            self._hnsw.add(self._vectors[start : self._n])
+        elif self._n >= self.config.exact_below:
+            self._build_hnsw()
 
     def _build_hnsw(self) -> None:
         import faiss

@@ -23,17 +23,16 @@ SYSTEM = (
     "should count. Answer with one JSON object and nothing else."
 )
 
-RESPONSE_SCHEMA = """{
-  "scenario_class": one of %(classes)s,
-  "critical_agents": [ {"direction": one of %(directions)s, "criticality": one of %(levels)s} ],
-  "weights": {"safety": number in [0,1], "efficiency": number in [0,1], "comfort": number in [0,1]},
-  "rationale": short string
-}
-The three weights must sum to 1.""" % {
-    "classes": "|".join(SCENARIO_LABELS),
-    "directions": "|".join(OBJECT_CATEGORIES),
-    "levels": "|".join(CRITICALITY_LABELS),
-}
+RESPONSE_SCHEMA = (
+    "{\n"
+    f'  "scenario_class": one of {"|".join(SCENARIO_LABELS)},\n'
+    f'  "critical_agents": [ {{"direction": one of {"|".join(OBJECT_CATEGORIES)}, '
+    f'"criticality": one of {"|".join(CRITICALITY_LABELS)}}} ],\n'
+    '  "weights": {"safety": number in [0,1], "efficiency": number in [0,1], "comfort": number in [0,1]},\n'
+    '  "rationale": short string\n'
+    "}\n"
+    "The three weights must sum to 1."
+)
 
 TEMPLATE = """Driving situation (perceived by the ego vehicle):
 {situation}

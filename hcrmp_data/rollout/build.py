@@ -47,7 +47,8 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
         manifest = path / "manifest.json"
         if not manifest.is_file():
             raise ConfigError(f"--policy {policy}: {manifest} is missing; not a checkpoint directory")
-        return "checkpoint", str(path.resolve()), {"policy": "checkpoint", "checkpoint_manifest": file_hash(manifest)}, ()
+        identity = {"policy": "checkpoint", "checkpoint_manifest": file_hash(manifest)}
+        return "checkpoint", str(path.resolve()), identity, ()
     store = Store(home)
     try:
         artifact = store.open(policy)

@@ -1,7 +1,10 @@
 """``hcrmp-data bench env``: env steps/s against raw libsumo on the same network and traffic.
 
 Both sides run the same episodes (same traffic plans, same SUMO options, same episode lengths,
-resets included) in fresh spawned processes, one at a time, so each has one core to itself.
+resets included) in fresh spawned processes, one at a time, so each has one core to itself. Each
+worker first runs one untimed warm-up episode (imports, libsumo's first start, first-call costs).
+Times are the process's CPU time (SUMO runs single-threaded), so other load on a shared machine
+does not count against either side; on an idle core CPU time and wall time agree.
 The env is driven by the scripted driver, whose own time is excluded; the raw baseline moves the
 ego at constant speed with the same ``moveToXY`` + ``setPreviousSpeed`` calls and does nothing else.
 """
@@ -35,17 +38,18 @@ def env_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> d
     driver = ScriptedDriver()
     lengths, vehicles, spent = [], [], 0.0
     try:
+        _warm_up_env(env, driver)
         for seed in seeds:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             obs, _ = env.reset(seed=seed)
-            spent += time.perf_counter() - t0
+            spent += time.process_time() - t0
             driver.reset()
             n, done = 0, False
             while not done:
                 action = driver(obs)
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 obs, _, terminated, truncated, _ = env.step(action)
-                spent += time.perf_counter() - t0
+                spent += time.process_time() - t0
                 n += 1
                 done = terminated or truncated
                 if n % 50 == 0:
@@ -55,6 +59,18 @@ def env_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> d
         env.close()
     return {"steps": sum(lengths), "seconds": spent, "lengths": lengths,
             "vehicles": sum(vehicles) / max(len(vehicles), 1)}
+
+
+def _warm_up_env(env, driver) -> None:  # noqa: ANN001
+    obs, _ = env.reset(seed=WARM_UP_SEED)
+    driver.reset()
+    done = False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(driver(obs))
+        done = terminated or truncated
+
+
+WARM_UP_SEED = 999_999_937
 
 
 def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int], log_dir: str) -> dict:
@@ -71,12 +87,12 @@ def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int]
     log = Path(log_dir) / f"sumo-bench-raw-{scenario}.log"
     spent = 0.0
     try:
-        for seed, n in zip(seeds, lengths, strict=True):
-            plan = make_plan(scenario, density, seed)
+        for k, (seed, n) in enumerate(zip([WARM_UP_SEED, *seeds], [lengths[0], *lengths], strict=True)):
+            t0 = time.process_time()
+            plan = make_plan(scenario, density, seed)  # the same traffic: drawing it is part of a reset
             x, y, heading = ego_start_pose(spec, geometry.lane_point)
             c, s = math.cos(heading), math.sin(heading)
             v = spec.ego_speed
-            t0 = time.perf_counter()
             session.start(sumo_options(net, routes_file(scenario), plan.sumo_seed), log)
             session.populate(plan, spec.ego_route, (x + 2.25 * c, y + 2.25 * s, heading), v)
             t = 0.0
@@ -87,7 +103,8 @@ def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int]
                 session.move_ego(x + 2.25 * c, y + 2.25 * s, heading, v)
                 session.insert_due(t)
                 session.step()
-            spent += time.perf_counter() - t0
+            if k > 0:  # episode 0 is the untimed warm-up
+                spent += time.process_time() - t0
     finally:
         session.close()
     return {"steps": sum(lengths), "seconds": spent}

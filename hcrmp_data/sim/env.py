@@ -13,6 +13,7 @@ holds the episode's SR/CR/AS/TD/TS/SV/AV and ``info["outcome"]`` says how it end
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 from collections.abc import Mapping
@@ -25,7 +26,7 @@ import numpy as np
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.paths import logs_dir, resolve_home
 from hcrmp_data.sim import kinematics, observation
-from hcrmp_data.sim.geometry import boxes_overlap, road_geometry, visible_mask
+from hcrmp_data.sim.geometry import box_overlap, road_geometry, visible_mask
 from hcrmp_data.sim.metrics import EpisodeMetrics
 from hcrmp_data.sim.networks import net_path
 from hcrmp_data.sim.rewards import DEFAULT_WEIGHTS, RewardWeights, components
@@ -46,8 +47,7 @@ from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_opti
 OBSERVATION_MODES = ("vector", "vector+bev")
 _PARKED_WINDOW = observation.SENSOR_RANGE + 5.0  # m: parked cars farther along x are never read
 _CANDIDATES_PER_SLOT = 2  # visibility is decided for the 2K nearest agents (K observation slots)
-_CONTACT_RADIUS = 12.0  # m from the eye: farther boxes cannot overlap the ego (half-diagonals < 6 m)
-_PED_KIND = np.array([observation.KIND_PEDESTRIAN])
+_CONTACT_RADIUS = 9.5  # m from the eye: farther boxes cannot touch the ego (half-diagonals 2.9 + 5.3 m, eye 0.75 m)
 _ACTION_TOLERANCE = 1e-6
 
 
@@ -80,6 +80,8 @@ class HcrmpDrivingEnv(gym.Env):
         else:
             self.weights = RewardWeights.from_mapping(reward_weights)
         self.observation_mode = observation_mode
+        if not 1 <= int(max_agents) <= observation.MAX_AGENT_SLOTS:
+            raise HcrmpError(f"max_agents must be in 1..{observation.MAX_AGENT_SLOTS}, got {max_agents}")
         self.max_agents = int(max_agents)
         self.render_mode = render_mode
         self.limits = limits or kinematics.VehicleLimits()
@@ -98,6 +100,8 @@ class HcrmpDrivingEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.plan: TrafficPlan | None = None
         self._last_frame: dict[str, Any] = {}
+        self._parked_rows: list[tuple[float, ...]] = []
+        self._parked_x: list[float] = []
 
     # ---- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: ANN201
@@ -125,12 +129,9 @@ class HcrmpDrivingEnv(gym.Env):
         self._ped_start: float | None = None
         self._ped_xy: tuple[float, float] | None = None
         self._ped_on_road = False
-        self._parked = (
-            np.array([[px, py, 0.0, PARKED_SIZE[0] / 2, PARKED_SIZE[1] / 2] for px, py in plan.parked])
-            if plan.parked else np.zeros((0, 5))
-        )
-        self._parked_kinds = np.full(len(self._parked), observation.KIND_STATIC)
-        self._parked_vel = np.zeros((len(self._parked), 2))
+        self._parked_rows = [(px, py, 0.0, PARKED_SIZE[0] / 2, PARKED_SIZE[1] / 2, 0.0, 0.0, observation.KIND_STATIC)
+                             for px, py in sorted(plan.parked)]
+        self._parked_x = [r[0] for r in self._parked_rows]
         self._metrics = EpisodeMetrics(dt=STEP_LENGTH)
         self._prev_accel = 0.0
         self._done = False
@@ -282,51 +283,45 @@ class HcrmpDrivingEnv(gym.Env):
             self._obstacle_shown = True
 
     def _observe(self, lane_pos) -> tuple[Any, dict[str, Any]]:  # noqa: ANN001
+        """Observation and the step's agent frame; scalar Python where N is small, numpy for sight lines."""
         ego = self.ego
-        agents = self._session.agents()
-        boxes = agents.boxes
-        vel = agents.vel
-        kinds = np.zeros(len(boxes), dtype=np.int64)
-        if "obstacle" in agents.ids:
-            kinds[agents.ids.index("obstacle")] = observation.KIND_STATIC
-        extra_boxes, extra_kinds, extra_vel = [], [], []
+        ids, rows = self._session.agent_rows()
+        n_sumo = len(rows)
         lo = 0
-        if len(self._parked):
-            lo, hi = np.searchsorted(self._parked[:, 0], (ego.x - _PARKED_WINDOW, ego.x + _PARKED_WINDOW))
-            extra_boxes.append(self._parked[lo:hi])
-            extra_kinds.append(self._parked_kinds[lo:hi])
-            extra_vel.append(self._parked_vel[lo:hi])
+        if self._parked_x:
+            lo = bisect.bisect_left(self._parked_x, ego.x - _PARKED_WINDOW)
+            rows += self._parked_rows[lo : bisect.bisect_right(self._parked_x, ego.x + _PARKED_WINDOW)]
         if self._ped_xy is not None:
             px, py = self._ped_xy
-            extra_boxes.append(np.array([[px, py, math.pi / 2, PEDESTRIAN_SIZE[0] / 2, PEDESTRIAN_SIZE[1] / 2]]))
-            extra_kinds.append(_PED_KIND)
             walking = self._ped_start is not None and py < self.plan.pedestrian.y_end
-            extra_vel.append(np.array([[0.0, self.plan.pedestrian.speed if walking else 0.0]]))
-        if extra_boxes:
-            boxes = np.concatenate([boxes, *extra_boxes])
-            kinds = np.concatenate([kinds, *extra_kinds])
-            vel = np.concatenate([vel, *extra_vel])
+            rows.append((px, py, math.pi / 2, PEDESTRIAN_SIZE[0] / 2, PEDESTRIAN_SIZE[1] / 2, 0.0,
+                         self.plan.pedestrian.speed if walking else 0.0, observation.KIND_PEDESTRIAN))
 
-        eye = (ego.x + observation.EYE_FORWARD * math.cos(ego.heading),
-               ego.y + observation.EYE_FORWARD * math.sin(ego.heading))
-        dist = np.hypot(boxes[:, 0] - eye[0], boxes[:, 1] - eye[1])
-        near = np.nonzero(dist < _CONTACT_RADIUS)[0]  # only these can touch the ego
+        eye_x = ego.x + observation.EYE_FORWARD * math.cos(ego.heading)
+        eye_y = ego.y + observation.EYE_FORWARD * math.sin(ego.heading)
         ego_box = (ego.x, ego.y, ego.heading, 0.5 * self.limits.length, 0.5 * self.limits.width)
-        hits = near[boxes_overlap(ego_box, boxes[near])]
-        collided = len(hits) > 0
-        in_range = np.nonzero(dist <= observation.SENSOR_RANGE)[0]
-        in_range = in_range[np.argsort(dist[in_range], kind="stable")]
-        visible = np.zeros(len(boxes), dtype=bool)
-        if len(in_range):
-            # the nearest candidates only, and only occluders nearer than the farthest of them
+        in_range: list[tuple[float, int]] = []
+        hits: list[int] = []
+        for i, r in enumerate(rows):
+            d = math.hypot(r[0] - eye_x, r[1] - eye_y)
+            if d <= observation.SENSOR_RANGE:
+                in_range.append((d, i))
+            if d < _CONTACT_RADIUS and box_overlap(ego_box, r):
+                hits.append(i)
+        in_range.sort()
+        visible_rows: list[int] = []
+        if in_range:
+            # sight lines for the 2K nearest agents, against every box nearer than the farthest of them
             candidates = in_range[: _CANDIDATES_PER_SLOT * self.max_agents]
-            reach = dist[candidates[-1]]
-            occ_rows = in_range[dist[in_range] - boxes[in_range, 3] <= reach]
-            target_rows = np.arange(len(candidates))  # candidates are the first rows of occ_rows
-            visible[candidates] = visible_mask(eye, boxes[candidates], boxes[occ_rows], target_rows)
-        order = in_range[visible[in_range]]
+            reach = candidates[-1][0]
+            occluders = [i for _, i in candidates]
+            occluders += [i for d, i in in_range[len(candidates):] if d - rows[i][3] <= reach]
+            boxes = np.array([rows[i][:5] for i in occluders])
+            seen = visible_mask((eye_x, eye_y), boxes[: len(candidates)], boxes, targets_lead_occluders=True)
+            visible_rows = [i for (_, i), v in zip(candidates, seen.tolist(), strict=True) if v]
+        slots = [rows[i] for i in visible_rows[: self.max_agents]]
         feats = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading, lane_pos.offset,
-                                           boxes[order], vel[order], kinds[order])
+                                           slots)
         risk = _risk(feats, self.limits.length)
         heading_error = wrap_angle(ego.heading - lane_pos.heading)
         w = lane_pos.width
@@ -341,22 +336,19 @@ class HcrmpDrivingEnv(gym.Env):
         nav = (self._goal_x - ego.x, max(0.0, 1.0 - self._time / self.spec_.time_limit))
         ego_part = (ego.speed, ego.accel, heading_error, ego.yaw_rate, ego.steer, self.spec_.speed_limit)
         vec = observation.vector(ego_part, road, nav, feats, self.max_agents)
-        bev = None
+        frame = _Frame(
+            collided=bool(hits),
+            collided_with=[_agent_name(ids, n_sumo, lo, i, rows[i][7]) for i in hits],
+            risk=risk,
+            rows=rows,
+            ids=ids,
+            parked_offset=lo,
+            visible_rows=visible_rows,
+        )
         if self.observation_mode == "vector+bev":
-            bev = self._bev(boxes, kinds, visible)
-            obs: Any = {"vector": vec, "bev": bev}
-        else:
-            obs = vec
-        frame = {
-            "collided": collided,
-            "collided_with": [_agent_name(agents.ids, lo, int(i), int(kinds[i])) for i in hits],
-            "risk": risk,
-            "boxes": boxes,
-            "kinds": kinds,
-            "visible": visible,
-            "bev": bev,
-        }
-        return obs, frame
+            frame["bev"] = self._bev(frame["boxes"], frame["kinds"], frame["visible"])
+            return {"vector": vec, "bev": frame["bev"]}, frame
+        return vec, frame
 
     def _bev(self, boxes: np.ndarray, kinds: np.ndarray, visible: np.ndarray) -> np.ndarray:
         return observation.bev_raster(self.ego.x, self.ego.y, self.ego.heading, self._geometry.on_road_points,
@@ -366,31 +358,71 @@ class HcrmpDrivingEnv(gym.Env):
     def visible_agent_kinds(self) -> list[int]:
         """Kinds of the agents in the last observation (KIND_* constants), nearest first."""
         frame = self._last_frame
-        return [int(k) for k in frame["kinds"][frame["visible"]]] if frame else []
+        return [int(frame["rows"][i][7]) for i in frame["visible_rows"]] if frame else []
+
+    def agent_snapshot(self) -> dict[str, Any]:
+        """Every agent the last observation was computed from, in the env's row order: ``ids``,
+        ``kinds`` (KIND_*), ``boxes`` [N, 5] (cx, cy, heading, half_length, half_width), ``speeds`` (m/s)
+        and ``visible`` (in the observation). What rollouts log and renders draw."""
+        frame = self._last_frame
+        if not frame:
+            raise HcrmpError("call reset() before agent_snapshot()")
+        rows, n_sumo = frame["rows"], len(frame["ids"])
+        ids = [_agent_name(frame["ids"], n_sumo, frame["parked_offset"], i, rows[i][7]) for i in range(len(rows))]
+        vel = frame["vel"]
+        return {"ids": ids, "kinds": frame["kinds"], "boxes": frame["boxes"], "speeds": np.hypot(vel[:, 0], vel[:, 1]),
+                "visible": frame["visible"]}
+
+    @property
+    def _parked(self) -> np.ndarray:
+        """Parked-car boxes [N, 5] (read by rollouts written before ``agent_snapshot`` existed)."""
+        return np.array([r[:5] for r in self._parked_rows], dtype=np.float64).reshape(-1, 5)
 
     def pedestrian_position(self) -> tuple[float, float] | None:
         """Where the scripted pedestrian is (None before the episode has one)."""
         return self._ped_xy
 
 
-def _agent_name(sumo_ids: list[str], parked_offset: int, row: int, kind: int) -> str:
-    """Name of row ``row`` of the combined agent table (SUMO vehicles, then parked cars, then the pedestrian)."""
-    if row < len(sumo_ids):
+def _agent_name(sumo_ids: list[str], n_sumo: int, parked_offset: int, row: int, kind: int) -> str:
+    """Name of row ``row`` of the step's agent rows (SUMO vehicles, then parked cars, then the pedestrian)."""
+    if row < n_sumo:
         return sumo_ids[row]
-    return "pedestrian" if kind == observation.KIND_PEDESTRIAN else f"parked.{parked_offset + row - len(sumo_ids)}"
+    return "pedestrian" if kind == observation.KIND_PEDESTRIAN else f"parked.{parked_offset + row - n_sumo}"
 
 
-def _risk(feats: np.ndarray, ego_length: float) -> float:
-    """clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane."""
-    if len(feats) == 0:
-        return 0.0
-    ahead = (feats[:, 1] > 0) & ((feats[:, 5] == 0) | ((feats[:, 7] > 0) & (np.abs(feats[:, 2]) < 2.5)))
-    if not ahead.any():
-        return 0.0
-    i = int(np.argmax(ahead))
-    gap = feats[i, 1] - 0.5 * feats[i, 6] - 0.5 * ego_length
-    closing = -feats[i, 3]
-    if closing <= 0.1:
-        return 0.0
-    ttc = max(gap, 0.0) / closing
-    return float(min(max((2.0 - ttc) / 2.0, 0.0), 1.0))
+class _Frame(dict):
+    """The last step's agents. Array views (boxes, kinds, visible, vel) are built only when asked for:
+    by the renderer, the bird's-eye raster, rollouts and tests, never on the plain vector path."""
+
+    def __missing__(self, key: str) -> Any:
+        rows = self["rows"]
+        if key == "boxes":
+            value: Any = np.array([r[:5] for r in rows], dtype=np.float64).reshape(-1, 5)
+        elif key == "vel":
+            value = np.array([r[5:7] for r in rows], dtype=np.float64).reshape(-1, 2)
+        elif key == "kinds":
+            value = np.array([r[7] for r in rows], dtype=np.int64)
+        elif key == "visible":
+            value = np.zeros(len(rows), dtype=bool)
+            value[self["visible_rows"]] = True
+        elif key == "bev":
+            value = None
+        else:
+            raise KeyError(key)
+        self[key] = value
+        return value
+
+
+def _risk(feats: list[float], ego_length: float) -> float:
+    """clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane (or a pedestrian
+    within 2.5 m of the ego's line); ``feats`` is the flat 9-per-agent list, nearest first."""
+    for k in range(0, len(feats), 9):
+        dx, dy, dvx = feats[k + 1], feats[k + 2], feats[k + 3]
+        dlane, length, is_ped = feats[k + 5], feats[k + 6], feats[k + 7]
+        if dx > 0 and (dlane == 0 or (is_ped and abs(dy) < 2.5)):
+            closing = -dvx
+            if closing <= 0.1:
+                return 0.0
+            ttc = max(dx - 0.5 * length - 0.5 * ego_length, 0.0) / closing
+            return min(max((2.0 - ttc) / 2.0, 0.0), 1.0)
+    return 0.0

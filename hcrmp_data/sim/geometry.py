@@ -23,34 +23,26 @@ from hcrmp_data.errors import SimulationError
 NO_LANE_END = 200.0  # distance reported when the current lane continues (m); also the cap
 
 
-def boxes_overlap(ego: tuple[float, float, float, float, float], others: np.ndarray) -> np.ndarray:
-    """Separating-axis test of one oriented box against N boxes; returns a bool array [N].
+def box_overlap(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Separating-axis test of two oriented boxes (cx, cy, heading, half_length, half_width).
 
-    ``others`` is [N, 5] with columns (cx, cy, heading, half_length, half_width). Touching boxes
-    (zero-area contact) do not count as overlapping.
+    Plain Python: the env tests the ego against the one to three boxes within reach, where numpy's
+    per-call overhead would cost more than the arithmetic. Touching boxes do not overlap.
     """
-    if len(others) == 0:
-        return np.zeros(0, dtype=bool)
-    ex, ey, eh, el, ew = ego
-    ecos, esin = math.cos(eh), math.sin(eh)
-    dx = others[:, 0] - ex
-    dy = others[:, 1] - ey
-    ocos = np.cos(others[:, 2])
-    osin = np.sin(others[:, 2])
-    ol = others[:, 3]
-    ow = others[:, 4]
-    # |cos| between the ego's axes and the other's axes
-    c_uu = np.abs(ecos * ocos + esin * osin)  # ego u . other u  (= ego v . other v)
-    c_uv = np.abs(-ecos * osin + esin * ocos)  # ego u . other v  (= ego v . other u)
-    # axis: ego u
-    sep = np.abs(dx * ecos + dy * esin) >= el + ol * c_uu + ow * c_uv
-    # axis: ego v
-    sep |= np.abs(-dx * esin + dy * ecos) >= ew + ol * c_uv + ow * c_uu
-    # axis: other u
-    sep |= np.abs(dx * ocos + dy * osin) >= ol + el * c_uu + ew * c_uv
-    # axis: other v
-    sep |= np.abs(-dx * osin + dy * ocos) >= ow + el * c_uv + ew * c_uu
-    return ~sep
+    ax, ay, ah, al, aw = a[0], a[1], a[2], a[3], a[4]
+    bx, by, bh, bl, bw = b[0], b[1], b[2], b[3], b[4]
+    ac, as_ = math.cos(ah), math.sin(ah)
+    bc, bs = math.cos(bh), math.sin(bh)
+    dx, dy = bx - ax, by - ay
+    c_uu = abs(ac * bc + as_ * bs)  # |a.u . b.u| = |a.v . b.v|
+    c_uv = abs(as_ * bc - ac * bs)  # |a.u . b.v| = |a.v . b.u|
+    if abs(dx * ac + dy * as_) >= al + bl * c_uu + bw * c_uv:
+        return False
+    if abs(dy * ac - dx * as_) >= aw + bl * c_uv + bw * c_uu:
+        return False
+    if abs(dx * bc + dy * bs) >= bl + al * c_uu + aw * c_uv:
+        return False
+    return abs(dy * bc - dx * bs) < bw + al * c_uv + aw * c_uu
 
 
 def box_corners(boxes: np.ndarray) -> np.ndarray:
@@ -67,12 +59,12 @@ _SIGHT_POINTS = np.array([[0.0, 0.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.
 
 
 def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.ndarray,
-                 target_is_occluder: np.ndarray | None = None) -> np.ndarray:
+                 targets_lead_occluders: bool = False) -> np.ndarray:
     """Which target boxes the eye can see: any of a target's centre and four corners in clear view.
 
     A sight line is blocked when it crosses an occluder box (shrunk by 5 cm so that a grazing
-    line does not count). ``target_is_occluder[i]`` is the occluder row of target i (or -1), so a
-    target never hides itself. Returns a bool array [len(targets)].
+    line does not count). With ``targets_lead_occluders`` the targets are the first rows of
+    ``occluders`` and a target never hides itself. Returns a bool array [len(targets)].
 
     Segment-versus-box uses the separating-axis test with the box's two axes and the segment's
     normal, in each occluder's frame: a handful of array operations over [targets, 5, occluders].
@@ -82,34 +74,26 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
         return np.zeros(0, dtype=bool)
     if len(occluders) == 0:
         return np.ones(n, dtype=bool)
-    tc = np.cos(targets[:, 2])[:, None]
-    ts = np.sin(targets[:, 2])[:, None]
-    lx = targets[:, 3:4] * _SIGHT_POINTS[:, 0]
-    ly = targets[:, 4:5] * _SIGHT_POINTS[:, 1]
-    qx = (targets[:, 0:1] - eye[0] + lx * tc - ly * ts)[..., None]  # sight vectors eye -> point, [T, 5, 1]
-    qy = (targets[:, 1:2] - eye[1] + lx * ts + ly * tc)[..., None]
-    oc = np.cos(occluders[:, 2])
-    os_ = np.sin(occluders[:, 2])
+    # complex numbers x + iy: a rotation is one multiplication, which halves the array operations
+    rot_t = np.exp(1j * targets[:, 2])[:, None]
+    offsets = targets[:, 3:4] * _SIGHT_POINTS[:, 0] + 1j * (targets[:, 4:5] * _SIGHT_POINTS[:, 1])
+    eye_c = complex(eye[0], eye[1])
+    sight = ((targets[:, 0] + 1j * targets[:, 1] - eye_c)[:, None] + rot_t * offsets)[..., None]  # [T, 5, 1]
+    unrot = np.exp(-1j * occluders[:, 2])
     hl = np.maximum(occluders[:, 3] - 0.05, 0.0)
     hw = np.maximum(occluders[:, 4] - 0.05, 0.0)
-    # the eye in each occluder's frame ([O]); the segment's half-vector h and midpoint m = eye + h there
-    ex = (eye[0] - occluders[:, 0]) * oc + (eye[1] - occluders[:, 1]) * os_
-    ey = (eye[1] - occluders[:, 1]) * oc - (eye[0] - occluders[:, 0]) * os_
-    hc = 0.5 * oc
-    hs = 0.5 * os_
-    hx = qx * hc + qy * hs
-    hy = qy * hc - qx * hs
-    mx = ex + hx
-    my = ey + hy
-    ahx = np.abs(hx)
-    ahy = np.abs(hy)
-    blocked = np.abs(mx) <= hl + ahx
-    blocked &= np.abs(my) <= hw + ahy
-    blocked &= np.abs(mx * hy - my * hx) <= hl * ahy + hw * ahx
-    if target_is_occluder is not None:
-        rows = np.nonzero(target_is_occluder >= 0)[0]
-        blocked[rows, :, target_is_occluder[rows]] = False
-    return ~np.all(np.any(blocked, axis=2), axis=1)
+    eye_o = (eye_c - (occluders[:, 0] + 1j * occluders[:, 1])) * unrot  # the eye in each occluder's frame
+    half = sight * (0.5 * unrot)  # the segment's half-vector in each occluder's frame, [T, 5, O]
+    mid = eye_o + half
+    ahx = np.abs(half.real)
+    ahy = np.abs(half.imag)
+    blocked = np.abs(mid.real) <= hl + ahx
+    blocked &= np.abs(mid.imag) <= hw + ahy
+    blocked &= np.abs((mid.conj() * half).imag) <= hl * ahy + hw * ahx
+    if targets_lead_occluders:
+        own = np.arange(n)
+        blocked[own, :, own] = False
+    return ~blocked.any(2).all(1)
 
 
 @dataclass(frozen=True)

@@ -57,46 +57,45 @@ def obs_size(max_agents: int = DEFAULT_MAX_AGENTS) -> int:
 
 
 def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: float, lane_heading: float,
-                   lane_offset: float, boxes: np.ndarray, vel: np.ndarray, kinds: np.ndarray) -> np.ndarray:
-    """Per-agent features [N, 9] (unnormalised) relative to the ego."""
+                   lane_offset: float, rows: list[tuple[float, ...]]) -> list[float]:
+    """The 9 unnormalised features of each agent row (cx, cy, heading, hl, hw, vx, vy, kind), flattened.
+
+    Plain Python over at most K rows: cheaper than numpy's per-call overhead at this size.
+    """
     c, s = math.cos(ego_heading), math.sin(ego_heading)
-    rx = boxes[:, 0] - ego_x
-    ry = boxes[:, 1] - ego_y
-    rvx = vel[:, 0] - ego_speed * c
-    rvy = vel[:, 1] - ego_speed * s
-    out = np.empty((len(boxes), 9))
-    out[:, 0] = 1.0
-    out[:, 1] = rx * c + ry * s
-    out[:, 2] = -rx * s + ry * c
-    out[:, 3] = rvx * c + rvy * s
-    out[:, 4] = -rvx * s + rvy * c
-    # lateral position in the lane frame, measured from the ego lane's centre
-    lat = -rx * math.sin(lane_heading) + ry * math.cos(lane_heading) + lane_offset
-    out[:, 5] = np.clip(np.round(lat / LANE_WIDTH), -2, 2)
-    out[:, 6] = 2.0 * boxes[:, 3]
-    out[:, 7] = kinds == KIND_PEDESTRIAN
-    out[:, 8] = kinds == KIND_STATIC
+    lc, ls = math.cos(lane_heading), math.sin(lane_heading)
+    evx, evy = ego_speed * c, ego_speed * s
+    out: list[float] = []
+    for cx, cy, _, hl, _, vx, vy, kind in rows:
+        rx, ry = cx - ego_x, cy - ego_y
+        rvx, rvy = vx - evx, vy - evy
+        lanes = round((ry * lc - rx * ls + lane_offset) / LANE_WIDTH)  # lateral offset in lanes, left positive
+        out += (1.0, rx * c + ry * s, ry * c - rx * s, rvx * c + rvy * s, rvy * c - rvx * s,
+                float(max(-2, min(2, lanes))), 2.0 * hl, float(kind == KIND_PEDESTRIAN), float(kind == KIND_STATIC))
     return out
 
 
 def vector(ego_part: tuple[float, ...], road_part: tuple[float, ...], nav_part: tuple[float, float],
-           agents: np.ndarray, max_agents: int) -> np.ndarray:
-    """Assemble the normalised, clipped float32 vector from its parts (agents already sorted)."""
+           agents_flat: list[float], max_agents: int) -> np.ndarray:
+    """Assemble the normalised float32 vector, clipped to [-5, 5], from its parts (agents nearest first)."""
     obs = np.zeros(obs_size(max_agents), dtype=np.float32)
-    head = (
+    obs[:_N_HEAD] = (
         ego_part[0] / 30.0, ego_part[1] / 4.0, ego_part[2], ego_part[3] / 0.5, ego_part[4] / 0.5,
         ego_part[5] / 30.0,
         road_part[0] / (LANE_WIDTH / 2), road_part[1] / 10.0, road_part[2] / 10.0, road_part[3] / 3.0,
         road_part[4] / 3.0, road_part[5] / 200.0,
         nav_part[0] / 500.0, nav_part[1],
     )
-    n_head = len(head)
-    obs[:n_head] = head
-    k = min(len(agents), max_agents)
-    if k:
-        obs[n_head : n_head + 9 * k] = (agents[:k] / AGENT_SCALE).ravel()
-    np.clip(obs, -OBS_CLIP, OBS_CLIP, out=obs)
-    return obs
+    n = min(len(agents_flat), 9 * max_agents)
+    if n:
+        obs[_N_HEAD : _N_HEAD + n] = agents_flat[:n]
+        obs[_N_HEAD : _N_HEAD + n] *= _AGENT_INV_SCALE[:n]
+    return obs.clip(-OBS_CLIP, OBS_CLIP, out=obs)
+
+
+_N_HEAD = len(EGO_FIELDS) + len(ROAD_FIELDS) + len(NAV_FIELDS)
+MAX_AGENT_SLOTS = 64
+_AGENT_INV_SCALE = np.tile(1.0 / AGENT_SCALE, MAX_AGENT_SLOTS).astype(np.float32)
 
 
 _BEV_GRID: np.ndarray | None = None

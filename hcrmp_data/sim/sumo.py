@@ -29,6 +29,7 @@ import numpy as np
 
 from hcrmp_data.errors import SimulationError
 from hcrmp_data.sim.networks import NETWORK_DIR
+from hcrmp_data.sim.observation import KIND_STATIC, KIND_VEHICLE
 from hcrmp_data.sim.scenarios import VEHICLE_SIZE, TrafficPlan, VehiclePlan
 
 STEP_LENGTH = 0.1  # s
@@ -38,7 +39,7 @@ PED_PROXY = "ped.proxy"
 OBSTACLE = "obstacle"
 HELPERS = (SHADOW, PED_PROXY)
 DEPOT_POS = {SHADOW: 10.0, PED_PROXY: 30.0, OBSTACLE: 50.0}
-CONTEXT_RANGE = 90.0  # m around the ego from which agents are read each step
+CONTEXT_RANGE = 85.0  # m around the ego front: covers the 75 m sensor range from the eye plus box lengths
 
 _active_session: SumoSession | None = None
 
@@ -294,15 +295,19 @@ class SumoSession:
             raise SimulationError(f"SUMO failed during a step: {exc}{self._log_tail()}") from exc
 
     # ---- reading ---------------------------------------------------------------------------------
-    def agents(self) -> AgentArrays:
-        """Every SUMO vehicle within CONTEXT_RANGE of the ego except the ego and its helpers."""
+    def agent_rows(self) -> tuple[list[str], list[tuple[float, ...]]]:
+        """Ids and rows (cx, cy, heading, half_length, half_width, vx, vy, kind) of every SUMO vehicle
+        within CONTEXT_RANGE of the ego, except the ego and its helpers; kind 2 for the stopped obstacle.
+
+        Plain Python over the subscription results: one pass, no per-vehicle numpy calls.
+        """
         ls = _libsumo()
         results = ls.vehicle.getContextSubscriptionResults(EGO)
         pos_key = ls.constants.VAR_POSITION
         ang_key = ls.constants.VAR_ANGLE
         spd_key = ls.constants.VAR_SPEED
         ids: list[str] = []
-        rows: list[tuple[float, float, float, float, float, float, float]] = []
+        rows: list[tuple[float, ...]] = []
         sizes = self._sizes
         special = self._special_ids
         cos, sin, radians = math.cos, math.sin, math.radians
@@ -315,9 +320,14 @@ class SumoSession:
             c, s = cos(heading), sin(heading)
             speed = values[spd_key]
             rows.append((fx - 0.5 * length * c, fy - 0.5 * length * s, heading, 0.5 * length, 0.5 * width,
-                         speed * c, speed * s))
+                         speed * c, speed * s, KIND_STATIC if vid == OBSTACLE else KIND_VEHICLE))
             ids.append(vid)
-        table = np.array(rows, dtype=np.float64).reshape(-1, 7)
+        return ids, rows
+
+    def agents(self) -> AgentArrays:
+        """The same agents as ``agent_rows``, as arrays (for tools; the env uses the rows)."""
+        ids, rows = self.agent_rows()
+        table = np.array([r[:7] for r in rows], dtype=np.float64).reshape(-1, 7)
         return AgentArrays(ids, table[:, :5], table[:, 5:])
 
     def vehicle_count(self) -> int:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hcrmp_data.errors import SimulationError
-from hcrmp_data.sim.geometry import RoadGeometry, boxes_overlap, visible_mask
+from hcrmp_data.sim.geometry import RoadGeometry, box_overlap, visible_mask
 from hcrmp_data.sim.networks import net_path
 
 EGO = (0.0, 0.0, 0.0, 2.25, 0.9)
@@ -21,7 +21,7 @@ def test_overlap_axis_aligned_and_separated() -> None:
         [0.0, 1.7, 0.0, 2.25, 0.9],   # side by side, 0.1 m overlap
         [0.0, 1.9, 0.0, 2.25, 0.9],   # side by side, 0.1 m apart
     ])
-    assert boxes_overlap(EGO, others).tolist() == [True, False, True, False]
+    assert [box_overlap(EGO, tuple(o)) for o in others] == [True, False, True, False]
 
 
 def test_overlap_rotated_box_near_corner() -> None:
@@ -29,8 +29,8 @@ def test_overlap_rotated_box_near_corner() -> None:
     half_diag = math.hypot(0.5, 0.5)
     inside = np.array([[2.25 + half_diag - 0.05, 0.9, math.pi / 4, 0.5, 0.5]])
     outside = np.array([[2.25 + half_diag + 0.05, 0.9 + 0.0, math.pi / 4, 0.5, 0.5]])
-    assert boxes_overlap(EGO, inside)[0]
-    assert not boxes_overlap(EGO, outside)[0]
+    assert box_overlap(EGO, tuple(inside[0])) and box_overlap(tuple(inside[0]), EGO)
+    assert not box_overlap(EGO, tuple(outside[0])) and not box_overlap(tuple(outside[0]), EGO)
 
 
 def test_target_behind_a_box_is_hidden_and_beside_it_visible() -> None:
@@ -38,9 +38,8 @@ def test_target_behind_a_box_is_hidden_and_beside_it_visible() -> None:
     wall = np.array([10.0, 0.0, 0.0, 2.0, 1.5])
     hidden = np.array([20.0, 0.0, 0.0, 0.25, 0.25])
     beside = np.array([20.0, 6.0, 0.0, 0.25, 0.25])
-    targets = np.stack([hidden, beside, wall])
-    occluders = np.stack([wall, hidden, beside])
-    vis = visible_mask(eye, targets, occluders, target_is_occluder=np.array([1, 2, 0]))
+    boxes = np.stack([hidden, beside, wall])
+    vis = visible_mask(eye, boxes, boxes, targets_lead_occluders=True)
     assert vis.tolist() == [False, True, True]  # the wall itself is visible (it does not hide itself)
 
 

@@ -85,9 +85,11 @@ def frame_agents(env: Any) -> dict[str, Any]:
     SUMO subscription (unchanged until the next simulation step), then the parked cars of the window
     the env read (sorted by x), then the pedestrian, in the env's own order.
     """
+    env = env.unwrapped
+    if hasattr(env, "agent_snapshot"):  # the env's own account, when it has one
+        return env.agent_snapshot()
     from hcrmp_data.sim import observation
 
-    env = env.unwrapped
     frame = env._last_frame
     boxes, kinds, visible = frame["boxes"], frame["kinds"], frame["visible"]
     n = len(boxes)

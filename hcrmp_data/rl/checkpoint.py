@@ -88,6 +88,9 @@ def save_checkpoint(
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     meta = {"format": FORMAT, "format_version": str(FORMAT_VERSION)}
+    # safetensors keeps header metadata in a hash map whose order varies per process: one key only,
+    # so the same tensors always give the same file bytes.
+    header = {"format": f"{FORMAT}/{FORMAT_VERSION}"}
 
     opt_tensors: dict[str, torch.Tensor] = {}
     opt_scalars: dict[str, dict[str, Any]] = {}
@@ -99,8 +102,8 @@ def save_checkpoint(
                 opt_scalars.setdefault(str(param_id), {})[key] = value
     training = {**opt_tensors, "rng/torch_cpu": rng["torch_cpu"].contiguous()}
 
-    save_file({k: v.detach().contiguous() for k, v in model.items()}, tmp / "model.safetensors", meta)
-    save_file(training, tmp / "training.safetensors", meta)
+    save_file({k: v.detach().contiguous() for k, v in model.items()}, tmp / "model.safetensors", header)
+    save_file(training, tmp / "training.safetensors", header)
     _write_json(tmp / "config.json", dict(config))
     state = {
         "progress": dict(progress),

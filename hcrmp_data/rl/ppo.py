@@ -252,6 +252,7 @@ def train(
     checkpoint_dir: str | Path | None = None,
     resume: bool = False,
     on_update: Callable[[CurveRow], None] | None = None,
+    make_envs: Callable[[Sequence[EnvFn]], gym.vector.VectorEnv] | None = None,
 ) -> TrainResult:
     """Train a Beta-policy multi-critic PPO agent on ``len(env_fns) == config.n_envs`` envs.
 
@@ -266,7 +267,11 @@ def train(
             curve are restored exactly; envs start fresh episodes (seeded from the run seed and
             the update index), so a resumed run is deterministic but not byte-identical to an
             uninterrupted one, whose episodes ran across the checkpoint.
-        on_update: called with each new curve row (progress bars, loggers).
+        on_update: called with each new curve row (progress bars, loggers), before the checkpoint
+            of that update is written.
+        make_envs: builds the vector env from ``env_fns`` instead of ``config.vector_env`` (SUMO runs
+            use spawned workers with a concurrency limit, ``rl.envs.make_worker_envs``); it must use
+            ``SAME_STEP`` autoreset.
     """
     if len(env_fns) != config.n_envs:
         raise ConfigError(f"ppo.n_envs is {config.n_envs} but {len(env_fns)} env constructors were given")
@@ -274,8 +279,10 @@ def train(
     seeding.seed_everything(config.seed)
     shuffle_rng = seeding.rng(config.seed, "ppo", "minibatches")
 
-    envs = make_vector_env(env_fns, config.vector_env)
+    envs = make_vector_env(env_fns, config.vector_env) if make_envs is None else make_envs(env_fns)
     try:
+        if getattr(envs, "autoreset_mode", AutoresetMode.SAME_STEP) != AutoresetMode.SAME_STEP:
+            raise ConfigError(f"make_envs built a vector env in {envs.autoreset_mode} mode; SAME_STEP is required")
         obs_space, act_space = envs.single_observation_space, envs.single_action_space
         if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
             raise ConfigError(f"env observation space must be a flat Box, got {obs_space}")
@@ -497,8 +504,25 @@ def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[fl
     return returns
 
 
+POLICY_DIR = "policy"  # where a checkpoint *artifact* (rl.stage) keeps the checkpoint directory
+
+
+def checkpoint_dir_of(path: str | Path) -> Path:
+    """The checkpoint directory of ``path``: itself, or ``path/policy`` for a checkpoint artifact.
+
+    A store artifact's ``manifest.json`` is the store's, so the stage keeps the checkpoint (with its
+    own manifest) in ``policy/``; readers (``load_policy``, the rollout worker) accept either.
+    """
+    path = Path(path)
+    inner = path / POLICY_DIR
+    if (inner / "manifest.json").is_file() and not (path / "model.safetensors").exists():
+        return inner
+    return path
+
+
 def load_policy(path: str | Path) -> ActorCritic:
-    """The trained ActorCritic of a checkpoint directory (written by ``train``), in eval mode."""
+    """The trained ActorCritic of a checkpoint directory or checkpoint artifact, in eval mode."""
+    path = checkpoint_dir_of(path)
     ckpt = load_checkpoint(path)
     config = from_dict(PPOConfig, ckpt.config, where=f"{path}/config.json")
     layout = ckpt.progress.get("layout")
@@ -549,6 +573,7 @@ __all__ = [
     "PPOConfig",
     "TrainResult",
     "check_weights",
+    "checkpoint_dir_of",
     "evaluate",
     "integrate_advantages",
     "load_policy",

@@ -1,0 +1,87 @@
+"""Configs of the train and eval stages (light: the CLI builds them before torch or SUMO load).
+
+``TrainConfig.ppo`` and ``.scm`` hold *overrides* of the method's PPO defaults (``DEFAULT_PPO``)
+and of the Semantic Cache's ``CacheConfig``; the stage resolves them into the full dataclasses,
+whose every field enters the checkpoint's id, and rejects unknown keys naming them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hcrmp_data.errors import ConfigError
+
+SCENARIOS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
+DENSITIES = ("low", "medium", "high", "mixed")
+
+# The shared PPO hyperparameters of every method on the SUMO envs (``--set ppo.KEY=VALUE`` overrides).
+DEFAULT_PPO: dict[str, Any] = {
+    "n_envs": 4,
+    "n_steps": 256,
+    "minibatch_size": 256,
+    "n_epochs": 10,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "learning_rate": 3e-4,
+    "ent_coef": 0.0,
+    "clip_range": 0.2,
+    "vector_env": "async",
+    "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64},
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One ``hcrmp-data train`` run (``[train]`` of a pipeline file)."""
+
+    method: str = "hcrmp"  # --method: a name of rl.methods.METHODS
+    scenario: str = "overtaking"  # --scenario
+    density: str = "medium"  # --density: low, medium, high or mixed (a uniform draw per episode)
+    steps: int = 100_000  # --steps: env steps over all envs (rounded up to whole rollouts)
+    seed: int = 0  # --seed: the run seed (training episode seeds, init, sampling, SCM draws)
+    hint_period: int = 10  # control steps between hints (10 x 0.1 s = the paper's 1 s)
+    max_agents: int = 10  # observation slots of the env
+    iterations: int = 0  # llm-reward reflection rounds (see docs/rl.md: not available yet)
+    ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
+    scm: dict[str, Any] = field(default_factory=dict)  # overrides of hints.cache.CacheConfig
+
+    def __post_init__(self) -> None:
+        from hcrmp_data.rl.methods import get_method
+
+        get_method(self.method)
+        if self.scenario not in SCENARIOS:
+            raise ConfigError(f"--scenario {self.scenario!r}: choose one of {', '.join(SCENARIOS)}")
+        if self.density not in DENSITIES:
+            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITIES)}")
+        for name in ("steps", "hint_period", "max_agents"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"train.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.iterations < 0:
+            raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
+        for key in ("seed", "total_steps", "reward_components", "critic_weights"):
+            if key in self.ppo:
+                raise ConfigError(f"train.ppo.{key}: set by the run (--seed, --steps, --method), not by ppo overrides")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """One ``hcrmp-data eval`` run (``[eval]`` of a pipeline file)."""
+
+    episodes: int = 20  # --episodes per checkpoint, on the fixed evaluation seeds
+    scenario: str | None = None  # --scenario; None: the checkpoints' training scenario
+    density: str | None = None  # --density; None: the checkpoints' training density
+    bootstrap: int = 2000  # bootstrap resamples of the confidence intervals
+    confidence: float = 0.95  # CI level
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ConfigError(f"--episodes: must be >= 1, got {self.episodes}")
+        if self.scenario is not None and self.scenario not in SCENARIOS:
+            raise ConfigError(f"--scenario {self.scenario!r}: choose one of {', '.join(SCENARIOS)}")
+        if self.density is not None and self.density not in DENSITIES:
+            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITIES)}")
+        if self.bootstrap < 100:
+            raise ConfigError(f"eval.bootstrap: use at least 100 resamples, got {self.bootstrap}")
+        if not 0.5 <= self.confidence < 1.0:
+            raise ConfigError(f"eval.confidence: must lie in [0.5, 1), got {self.confidence}")

@@ -1,0 +1,692 @@
+"""The train and eval stages: checkpoint and evaluation artifacts in the store, from hints artifacts.
+
+``train_checkpoint`` resolves a method (``rl.methods``) into a ``PPOConfig`` and env specs, trains
+with SUMO envs in spawned workers, and writes a ``checkpoint`` artifact::
+
+    policy/               the PPO checkpoint directory (safetensors weights, config, RNG state,
+                          progress; its own manifest) - ``ppo.load_policy`` reads the artifact
+    curve.parquet         one row per update: losses, returns, per-critic figures, hint shares
+    curve.png             the learning curve (and the hint outcome shares)
+    lookups.parquet       every Semantic Cache lookup of the run (hints.schemas.LOOKUPS)
+    misses.parquet        conditions the hints lacked, for ``gen-hints --top-up``
+    layout.json           the observation layout (raw entries, hint entries, method)
+
+Inputs: the hints artifact and the KB it was built from. Timings (steps/s) are in the manifest's
+summary only, never in a hashed file, so the same command gives the same content hash.
+
+``evaluate_checkpoints`` runs every checkpoint deterministically (Beta mean) on the fixed
+evaluation seeds (>= 2**31, disjoint from training's, the same for every method) and writes an
+``eval`` artifact: ``episodes``, ``steps``, ``lookups``, ``misses``, ``metrics`` (+ ``metrics.md``,
+``metrics.csv``, ``metrics.json``), with confidence intervals from a hierarchical bootstrap over
+training seeds, then episodes within each seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import io
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hcrmp_data.config import from_dict, to_dict
+from hcrmp_data.errors import ConfigError, HcrmpError
+from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
+from hcrmp_data.rl.methods import COMPONENTS, Method, get_method
+from hcrmp_data.seeding import derive_seed
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from hcrmp_data.rl.ppo import CurveRow, PPOConfig
+    from hcrmp_data.store import Artifact
+
+CHECKPOINT_FORMAT = 1
+CHECKPOINT_IMPL = 1
+EVAL_FORMAT = 1
+EVAL_IMPL = 1
+HINTS_FORMAT = 1  # the hints artifact format this stage reads
+EVAL_RUN_SEED = 20_240_501  # the SCM draws of evaluation: the same for every method (paired comparisons)
+EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training seeds never do
+OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
+                   "miss->fallback": "hint_missed", "bank_empty->default": "hint_default"}
+TRAIN_COMMAND = "hcrmp-data train"
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """An artifact, whether it is new, and its summary."""
+
+    artifact: Artifact
+    created: bool
+    summary: dict[str, Any]
+
+
+# ---------------------------------------------------------------------------------------------- train
+
+
+def resolve_ppo(config: TrainConfig, method: Method) -> PPOConfig:
+    """The full PPOConfig of a run: DEFAULT_PPO, then ``config.ppo`` overrides, then the method's fields."""
+    from hcrmp_data.rl.ppo import PPOConfig
+
+    data = _merge(DEFAULT_PPO, config.ppo)
+    data.update(seed=config.seed, total_steps=config.steps, reward_components=list(method.reward_components))
+    ppo = from_dict(PPOConfig, data, where="train.ppo")
+    if ppo.vector_env != "async":
+        raise ConfigError("train.ppo.vector_env: SUMO envs run in worker processes (libsumo never runs in the "
+                          "parent); leave it 'async'")
+    return ppo
+
+
+def resolve_scm(config: TrainConfig) -> dict[str, Any]:
+    from hcrmp_data.hints.cache import CacheConfig
+
+    return dataclasses.asdict(from_dict(CacheConfig, config.scm, where="train.scm"))
+
+
+def open_hints(store: Any, ref: str, method: Method) -> Artifact:
+    """The hints artifact of a run, checked: kind, format version, and retrieval as the method needs."""
+    try:
+        artifact = store.open(ref)
+    except HcrmpError as exc:
+        raise HcrmpError(f"--hints {ref}: {exc}") from None
+    if artifact.kind != "hints":
+        raise HcrmpError(f"--hints {ref}: artifact {artifact.id} is a {artifact.kind!r} artifact, not hints")
+    artifact.require_format(HINTS_FORMAT, regenerate="hcrmp-data gen-hints")
+    retrieval = bool(artifact.config.get("retrieval", True))
+    if method.retrieval is True and not retrieval:
+        raise ConfigError(f"--hints {artifact.id} was generated with --no-retrieval (no CSA); --method "
+                          f"{method.name} needs hints with retrieval (use --method hcrmp-no-csa for this one)")
+    if method.retrieval is False and retrieval:
+        raise ConfigError(f"--method {method.name} needs hints generated with --no-retrieval; {artifact.id} used "
+                          "retrieval: run hcrmp-data gen-hints ... --no-retrieval")
+    return artifact
+
+
+def train_spec(home: str | Path, config: TrainConfig, hints: str | None) -> tuple[Any, Method, PPOConfig, Any]:
+    """(ArtifactSpec, method, PPOConfig, hints artifact or None) of a train command, all validated."""
+    import hcrmp_data.rl.schemas  # noqa: F401  (registers the tables)
+    from hcrmp_data.store import ArtifactSpec, Store
+
+    method = get_method(config.method)
+    if config.iterations and method.name != "llm-reward":
+        raise ConfigError(f"--iterations is an llm-reward option; --method {method.name} has no reflection rounds")
+    if config.iterations:
+        raise ConfigError(
+            f"--iterations {config.iterations}: reflection rounds need a backend that revises reward weights "
+            "from training statistics, and gen-hints has none yet; only --iterations 0 (the paper's "
+            "'AutoReward (iter=0)' row) runs (docs/rl.md, Methods)"
+        )
+    store = Store(home)
+    hints_artifact = None
+    inputs: tuple[str, ...] = ()
+    if method.needs_hints:
+        if hints is None:
+            raise ConfigError(f"--method {method.name} reads hints through the Semantic Cache: give --hints HINTS_ID")
+        hints_artifact = open_hints(store, hints, method)
+        kb_ids = tuple(i for i in hints_artifact.inputs if i.startswith("kb-"))
+        inputs = (hints_artifact.id, *kb_ids)
+    ppo = resolve_ppo(config, method)
+    identity = {"method": method.name, "scenario": config.scenario, "density": config.density,
+                "steps": config.steps, "seed": config.seed, "hint_period": config.hint_period,
+                "max_agents": config.max_agents, "iterations": config.iterations, "ppo": to_dict(ppo),
+                "scm": resolve_scm(config) if method.needs_hints else None}
+    spec = ArtifactSpec(kind="checkpoint", format_version=CHECKPOINT_FORMAT, impl_version=CHECKPOINT_IMPL,
+                        config=identity, inputs=inputs, determinism="platform")
+    return spec, method, ppo, hints_artifact
+
+
+def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = None, workers: int | None = None,
+                     progress: Callable[[CurveRow, dict[str, float]], None] | None = None) -> StageResult:
+    """Train ``config.method`` and write (or find) its checkpoint artifact.
+
+    Args:
+        hints: hints artifact id (required by hint methods, ignored by the others).
+        workers: env processes simulating at once (default: all envs); never changes the result.
+        progress: called after every update with the curve row and the hint shares of that update.
+    """
+    from hcrmp_data.rl.envs import EnvSpec, env_fns, make_worker_envs
+    from hcrmp_data.store import Store
+
+    spec, method, ppo, hints_artifact = train_spec(home, config, hints)
+    store = Store(home)
+    home_str = str(store.home)
+    scm = spec.config["scm"] or {}
+    _check_workers(workers, ppo.n_envs)
+    timings: dict[str, Any] = {}
+
+    def fill(writer: Any) -> None:
+        from hcrmp_data.rl.ppo import train
+
+        run_dir = writer.dir / "run"  # per-update checkpoints and lookups; removed before the manifest
+        run_dir.mkdir(parents=True, exist_ok=True)
+        last = run_dir / "last"
+        policy_done = (writer.dir / "policy" / "manifest.json").is_file()
+        if not policy_done:
+            start_update = _completed_updates(last)
+            for part in run_dir.glob("lookups-*.parquet"):
+                if int(part.stem.split("-")[1]) > start_update:
+                    part.unlink()
+            specs = [EnvSpec(method.name, config.scenario, config.density, config.seed, index=i, n_envs=ppo.n_envs,
+                             total_steps=ppo.n_updates * ppo.batch_size, steps_done=start_update * ppo.batch_size,
+                             episode_base=start_update * ppo.batch_size, hint_period=config.hint_period,
+                             hints=str(hints_artifact.path) if hints_artifact is not None else None,
+                             home=home_str, cache=scm, max_agents=config.max_agents)
+                     for i in range(ppo.n_envs)]
+            holder: dict[str, Any] = {}
+
+            def make_envs(fns: Sequence[Any]) -> Any:
+                holder["envs"] = make_worker_envs(fns, workers, "minilm" if method.reward == "semantic" else None)
+                return holder["envs"]
+
+            def on_update(row: CurveRow) -> None:
+                shares = _drain(holder["envs"], run_dir, row.update) if method.needs_hints else {}
+                timings.setdefault("steps_per_s", []).append(row.steps_per_s)
+                if progress is not None:
+                    progress(row, shares)
+
+            weight_fn = _hint_weights if method.weights == "hint" else None
+            t0 = time.perf_counter()
+            train(ppo, env_fns(specs), weight_fn=weight_fn, checkpoint_dir=run_dir, resume=start_update > 0,
+                  on_update=on_update, make_envs=make_envs)
+            timings["wall_s"] = time.perf_counter() - t0
+            _write_policy(last, writer.dir / "policy", method, config)
+        _finish(writer, run_dir, method, config, ppo, hints_artifact, timings)
+
+    artifact, created = store.build(spec, fill)
+    return StageResult(artifact, created, dict(artifact.summary))
+
+
+def _check_workers(workers: int | None, n_envs: int) -> None:
+    if workers is not None and not 1 <= workers <= n_envs:
+        raise ConfigError(f"--workers {workers}: give 1..{n_envs} (one SUMO process per env, libsumo's rule; "
+                          f"fewer workers than envs step them in rotation)")
+
+
+def _hint_weights(obs: np.ndarray, infos: dict[str, Any]) -> np.ndarray:
+    """weight_fn: the lambda each env's hint wrapper has in force (``info["hint_weights"]``)."""
+    w = np.asarray(infos["hint_weights"], dtype=np.float64)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def _completed_updates(last: Path) -> int:
+    """Updates in the run's last checkpoint (0 without one)."""
+    state = last / "state.json"
+    if not (last / "manifest.json").is_file() or not state.is_file():
+        return 0
+    return int(json.loads(state.read_text())["progress"]["update"])
+
+
+def _drain(envs: Any, run_dir: Path, update: int) -> dict[str, float]:
+    """Pull every env's new lookups, store them as this update's part, return the outcome shares."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [t for t in envs.call("drain_lookups") if t is not None]
+    if not tables:
+        return {}
+    table = pa.concat_tables(tables)
+    tmp = run_dir / f"lookups-{update:06d}.parquet.partial"
+    pq.write_table(table, tmp)
+    tmp.rename(run_dir / f"lookups-{update:06d}.parquet")
+    return _shares(table)
+
+
+def _shares(table: pa.Table) -> dict[str, float]:
+    outcomes = table.column("outcome").to_pylist()
+    n = max(len(outcomes), 1)
+    return {column: outcomes.count(outcome) / n for outcome, column in OUTCOME_COLUMNS.items()}
+
+
+def _write_policy(last: Path, target: Path, method: Method, config: TrainConfig) -> None:
+    """The final checkpoint, with wall-clock fields zeroed so its bytes depend only on the inputs."""
+    from hcrmp_data.rl.checkpoint import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(last)
+    progress = dict(ckpt.progress)
+    progress["curve"] = [{**row, "steps_per_s": 0.0} for row in progress["curve"]]
+    progress["method"] = method.name
+    progress["hint_dim"] = method.hint_dim
+    save_checkpoint(target, config=ckpt.config, model=ckpt.model, optimizer=ckpt.optimizer, rng=ckpt.rng,
+                    progress=progress)
+
+
+def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo: PPOConfig,
+            hints_artifact: Artifact | None, timings: dict[str, Any]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from hcrmp_data.rl.checkpoint import load_checkpoint
+    from hcrmp_data.sim.observation import obs_size
+
+    ckpt = load_checkpoint(writer.dir / "policy")
+    names = list(method.reward_components) or ["reward"]
+    rows = [dict(r) for r in ckpt.progress["curve"]]
+    parts = {int(p.stem.split("-")[1]): p for p in run_dir.glob("lookups-*.parquet")} if run_dir.exists() else {}
+    per_update = {u: _shares(pq.read_table(p)) for u, p in sorted(parts.items())}
+    flat = []
+    for r in rows:
+        out: dict[str, Any] = {}
+        for key, value in r.items():
+            if key == "steps_per_s":
+                continue
+            if isinstance(value, list):
+                out.update({f"{key}/{n}": float(v) for n, v in zip(names, value, strict=True)})
+            else:
+                out[key] = value
+        shares = per_update.get(int(r["update"]), {})
+        out.update({c: float(shares.get(c, math.nan)) for c in OUTCOME_COLUMNS.values()})
+        flat.append(out)
+    curve = pa.Table.from_pylist(flat)
+    if not writer.has_table("curve"):
+        writer.write_table("curve", curve, sort_by=[("update", "ascending")])
+    if method.needs_hints and not writer.has_table("lookups"):
+        from hcrmp_data.hints.schemas import LOOKUPS, arrow_schema
+
+        tables = [pq.read_table(parts[u]) for u in sorted(parts)]
+        lookups = pa.concat_tables(tables) if tables else arrow_schema(LOOKUPS).empty_table()
+        writer.write_table("lookups", lookups, sort_by=[("run_seed", "ascending"), ("episode", "ascending"),
+                                                        ("step", "ascending")])
+        writer.write_table("misses", misses_table(lookups), sort_by=[("prompt_hash", "ascending")])
+    writer.write_bytes("curve.png", curve_png(flat, method))
+    layout = {"method": method.name, "raw_dim": obs_size(config.max_agents), "hint_dim": method.hint_dim,
+              "obs_dim": obs_size(config.max_agents) + method.hint_dim, "max_agents": config.max_agents,
+              "hint_features": (["scenario_vec(4)", "object_vec(9)"] if method.asr else [])
+              + (["lambda(safety, efficiency, comfort)"] if method.weights_in_obs else []),
+              "frames": ppo.network.frames, "critics": names}
+    writer.write_json("layout.json", layout)
+    lookups_total = writer.has_table("lookups")
+    summary: dict[str, Any] = {
+        "method": method.name, "paper_row": method.paper_row, "scenario": config.scenario, "density": config.density,
+        "env_steps": int(ckpt.progress["env_steps"]), "updates": int(ckpt.progress["update"]),
+        "final_mean_return": _last_finite([r["mean_return"] for r in rows]),
+        "steps_per_s": float(np.mean(timings["steps_per_s"])) if timings.get("steps_per_s") else None,
+        "wall_s": timings.get("wall_s"),
+        "hints": hints_artifact.id if hints_artifact is not None else None,
+        "tensorboard": _tensorboard(writer, flat),
+    }
+    if method.needs_hints and lookups_total:
+        all_parts = [pq.read_table(parts[u]) for u in sorted(parts)]
+        if all_parts:
+            everything = pa.concat_tables(all_parts)
+            summary["scm"] = {"lookups": everything.num_rows, "shares": _shares(everything),
+                              "misses": len(set(everything.filter(_is_miss(everything)).column("prompt_hash")
+                                                .to_pylist()))}
+    writer.set_summary(summary)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+
+
+def _is_miss(table: pa.Table) -> Any:
+    import pyarrow.compute as pc
+
+    return pc.equal(table.column("outcome"), "miss->fallback")
+
+
+def misses_table(lookups: pa.Table) -> pa.Table:
+    """Distinct missed conditions with their counts (hints.schemas.MISSES), for ``gen-hints --top-up``."""
+    import pyarrow as pa
+
+    from hcrmp_data.hints.conditions import Condition
+    from hcrmp_data.hints.schemas import MISSES, arrow_schema
+
+    missed = lookups.filter(_is_miss(lookups)).select(["prompt_hash", "condition_key"]).to_pylist()
+    counts: dict[str, list[Any]] = {}
+    for row in missed:
+        entry = counts.setdefault(row["prompt_hash"], [row["condition_key"], 0])
+        entry[1] += 1
+    items = sorted(counts.items())
+    cols = {"prompt_hash": [k for k, _ in items], "condition_key": [v[0] for _, v in items],
+            "condition_json": [Condition.from_key(v[0]).canonical_json() for _, v in items],
+            "count": [v[1] for _, v in items]}
+    schema = arrow_schema(MISSES)
+    return pa.table([pa.array(cols[f.name], type=f.type) for f in schema], schema=schema)
+
+
+def curve_png(rows: Sequence[dict[str, Any]], method: Method) -> bytes:
+    """The learning curve as PNG bytes (Agg backend, no timestamp or version metadata)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["env_steps"] for r in rows]
+    fig, axes = plt.subplots(1, 2 if method.needs_hints else 1, figsize=(9 if method.needs_hints else 5, 3.2),
+                             squeeze=False)
+    ax = axes[0][0]
+    ax.plot(steps, [r["mean_return"] for r in rows], marker=".")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean episode return")
+    ax.set_title(f"{method.name}: learning curve")
+    ax.grid(alpha=0.3)
+    if method.needs_hints:
+        ax2 = axes[0][1]
+        for outcome, column in OUTCOME_COLUMNS.items():
+            ax2.plot(steps, [r.get(column, math.nan) for r in rows], label=outcome)
+        ax2.set_xlabel("env steps")
+        ax2.set_ylabel("share of hint lookups")
+        ax2.set_ylim(0, 1)
+        ax2.legend(fontsize=7)
+        ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _tensorboard(writer: Any, rows: Sequence[dict[str, Any]]) -> str:
+    """Event files outside the artifact (they hold wall times), only when tensorboard is installed."""
+    if importlib.util.find_spec("tensorboard") is None:
+        return "not written: the tensorboard package is not installed"
+    from torch.utils.tensorboard import SummaryWriter
+
+    target = writer.path("curve.png").parents[2] / "tensorboard" / writer.path("curve.png").parent.name
+    with SummaryWriter(str(target)) as tb:
+        for r in rows:
+            for key, value in r.items():
+                if key not in ("update", "env_steps") and isinstance(value, (int, float)) and math.isfinite(value):
+                    tb.add_scalar(key, value, r["env_steps"])
+    return f"written to {target} (outside the artifact: event files hold wall-clock times)"
+
+
+def _last_finite(values: Sequence[float]) -> float | None:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(finite[-1]) if finite else None
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    out = json.loads(json.dumps(base))
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- eval
+
+
+def eval_seeds(scenario: str, density: str, episodes: int) -> list[tuple[int, str]]:
+    """(plan seed, density) of each evaluation episode: the same for every method and training seed.
+
+    Seeds have bit 31 set; training plan seeds lie below 2**31, so the two sets are disjoint.
+    ``mixed`` draws each episode's density from its index.
+    """
+    out = []
+    for j in range(episodes):
+        d = density if density != "mixed" else ("low", "medium", "high")[derive_seed(0, "eval-density", j) % 3]
+        out.append((EVAL_SEED_FLAG | derive_seed(0, "eval", scenario, density, j), d))
+    return out
+
+
+@dataclass(frozen=True)
+class _Checkpoint:
+    artifact: Any
+    config: dict[str, Any]
+    method: Method
+    hints_path: str | None
+
+
+def open_checkpoint(store: Any, ref: str) -> _Checkpoint:
+    """A checkpoint artifact, checked: kind, format, file hashes, observation layout."""
+    from hcrmp_data.store.verify import check_artifact
+
+    try:
+        artifact = store.open(ref)
+    except HcrmpError as exc:
+        raise HcrmpError(f"--checkpoint {ref}: {exc}") from None
+    if artifact.kind != "checkpoint":
+        raise HcrmpError(f"--checkpoint {ref}: artifact {artifact.id} is a {artifact.kind!r} artifact, "
+                         "not a checkpoint")
+    artifact.require_format(CHECKPOINT_FORMAT, regenerate=TRAIN_COMMAND)
+    check = check_artifact(artifact.path, lambda i: store.path_for(i) if store.exists(i) else None,
+                           allow_missing_inputs=True)
+    if check.problems:
+        first = check.problems[0]
+        raise HcrmpError(f"--checkpoint {artifact.id}: {first.file}: {first.problem} (the artifact does not match "
+                         f"its manifest; retrain with {TRAIN_COMMAND})")
+    config = dict(artifact.config)
+    method = get_method(str(config.get("method")))
+    layout = json.loads(artifact.file("layout.json").read_text())
+    from hcrmp_data.sim.observation import obs_size
+
+    expected = obs_size(int(config["max_agents"])) + method.hint_dim
+    if int(layout.get("obs_dim", -1)) != expected or layout.get("method") != method.name:
+        raise HcrmpError(
+            f"--checkpoint {artifact.id}: trained for observation layout {layout.get('obs_dim')} entries "
+            f"({layout.get('method')}: {layout.get('hint_features')}), this hcrmp-data builds {expected} for "
+            f"--method {method.name}; retrain it with {TRAIN_COMMAND}"
+        )
+    hints_path = None
+    if method.needs_hints:
+        hints_ids = [i for i in artifact.inputs if i.startswith("hints-")]
+        if not hints_ids or not store.exists(hints_ids[0]):
+            raise HcrmpError(f"--checkpoint {artifact.id}: its hints artifact {hints_ids[:1]} is not in {store.root}; "
+                             "evaluation replays the same hints")
+        hints_path = str(store.path_for(hints_ids[0]))
+    return _Checkpoint(artifact, config, method, hints_path)
+
+
+def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConfig, workers: int = 1) -> StageResult:
+    """Evaluate checkpoints on the fixed seeds and write (or find) the eval artifact."""
+    import hcrmp_data.rl.schemas  # noqa: F401
+    from hcrmp_data.store import ArtifactSpec, Store
+
+    if not refs:
+        raise ConfigError("eval: give --checkpoint ID (repeatable: one per training seed)")
+    if workers < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
+    store = Store(home)
+    ckpts = [open_checkpoint(store, r) for r in refs]
+    ckpts = sorted({c.artifact.id: c for c in ckpts}.values(), key=lambda c: c.artifact.id)
+    scenario = config.scenario or _same(ckpts, "scenario", "--scenario")
+    density = config.density or _same(ckpts, "density", "--density")
+    identity = {**dataclasses.asdict(config), "scenario": scenario, "density": density, "seed_scheme": 1,
+                "eval_run_seed": EVAL_RUN_SEED}
+    spec = ArtifactSpec(kind="eval", format_version=EVAL_FORMAT, impl_version=EVAL_IMPL, config=identity,
+                        inputs=tuple(c.artifact.id for c in ckpts), determinism="platform")
+    seeds = eval_seeds(scenario, density, config.episodes)
+
+    def fill(writer: Any) -> None:
+        import pyarrow as pa
+
+        from hcrmp_data.hints.schemas import LOOKUPS
+        from hcrmp_data.rl.schemas import EVAL_EPISODES, EVAL_STEPS, arrow_schema
+
+        episodes, steps, lookups = [], [], []
+        for ck in ckpts:
+            result = _run_episodes(ck, scenario, seeds, workers, str(store.home))
+            episodes += result[0]
+            steps += result[1]
+            lookups += result[2]
+        ep = pa.Table.from_pylist(episodes, schema=arrow_schema(EVAL_EPISODES))
+        st = pa.Table.from_pylist(steps, schema=arrow_schema(EVAL_STEPS))
+        lk = pa.concat_tables(lookups) if lookups else arrow_schema(LOOKUPS).empty_table()
+        writer.write_table("episodes", ep, sort_by=[("checkpoint", "ascending"), ("episode", "ascending")])
+        writer.write_table("steps", st, sort_by=[("checkpoint", "ascending"), ("episode", "ascending"),
+                                                 ("step", "ascending")])
+        writer.write_table("lookups", lk, sort_by=[("episode", "ascending"), ("step", "ascending")])
+        writer.write_table("misses", misses_table(lk), sort_by=[("prompt_hash", "ascending")])
+        rows = metrics_rows(episodes, scenario, density, config)
+        from hcrmp_data.rl.schemas import EVAL_METRICS
+
+        writer.write_table("metrics", pa.Table.from_pylist(rows, schema=arrow_schema(EVAL_METRICS)),
+                           sort_by=[("method", "ascending")])
+        writer.write_bytes("metrics.md", metrics_markdown(rows, config.confidence).encode())
+        writer.write_bytes("metrics.csv", metrics_csv(rows).encode())
+        writer.write_json("metrics.json", rows)
+        writer.set_summary({"metrics": rows, "episodes": len(episodes), "checkpoints": [c.artifact.id for c in ckpts],
+                            "scenario": scenario, "density": density})
+
+    artifact, created = store.build(spec, fill)
+    return StageResult(artifact, created, dict(artifact.summary))
+
+
+def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:
+    values = sorted({str(c.config[key]) for c in ckpts})
+    if len(values) != 1:
+        raise ConfigError(f"eval: the checkpoints were trained on different {key}s ({', '.join(values)}); "
+                          f"choose one with {flag}")
+    return values[0]
+
+
+def _run_episodes(ck: _Checkpoint, scenario: str, seeds: Sequence[tuple[int, str]], workers: int,
+                  home: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
+    """Episodes of one checkpoint over worker processes; merged in episode order (worker-independent)."""
+    from hcrmp_data.rl.envs import EnvSpec
+
+    cfg = ck.config
+    spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
+                   hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
+                   max_agents=int(cfg["max_agents"]))
+    jobs = [(j, s, d) for j, (s, d) in enumerate(seeds)]
+    n = min(workers, len(jobs))
+    chunks = [jobs[i::n] for i in range(n)]
+    policy = str(ck.artifact.path)
+    meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
+    with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
+        results = list(pool.map(_episodes_worker, [policy] * n, [spec] * n, chunks, [meta] * n))
+    episodes = sorted((e for r in results for e in r[0]), key=lambda e: e["episode"])
+    steps = sorted((s for r in results for s in r[1]), key=lambda s: (s["episode"], s["step"]))
+    lookups = [t for r in results for t in r[2] if t is not None]
+    return episodes, steps, lookups
+
+
+def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int, str]],
+                     meta: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
+    """Run deterministic episodes in this (spawned) process: one SUMO simulation at a time."""
+    import torch
+
+    from hcrmp_data.rl.envs import make_learner_env
+    from hcrmp_data.rl.ppo import load_policy, push_frame
+
+    torch.set_num_threads(1)
+    model = load_policy(policy_path)
+    env = make_learner_env(spec)
+    episodes: list[dict[str, Any]] = []
+    steps: list[dict[str, Any]] = []
+    raw = env.raw_dim
+    try:
+        for j, seed, density in jobs:
+            obs, info = env.reset(options={"episode_seed": seed, "density": density, "episode": j})
+            window = np.repeat(np.asarray(obs, np.float32)[None, None], model.cfg.frames, axis=1)
+            total, t, done = 0.0, 0, False
+            while not done:
+                with torch.no_grad():
+                    action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
+                action = np.clip(action, -1.0, 1.0).astype(np.float32)
+                ego = env.unwrapped.ego
+                weights = info["hint_weights"]
+                before = {"time": 0.1 * t, "ego_x": ego.x, "ego_y": ego.y, "ego_heading": ego.heading,
+                          "ego_speed": ego.speed, "ego_accel": ego.accel, "ego_yaw_rate": ego.yaw_rate,
+                          "ego_steer": ego.steer, "obs": np.asarray(obs[:raw], np.float32).tolist()}
+                obs, reward, terminated, truncated, info = env.step(action)
+                steps.append({"checkpoint": meta["checkpoint"], "episode": j, "step": t, **before,
+                              "action_throttle": float(action[0]), "action_steer": float(action[1]),
+                              "reward": float(reward), **{f"reward_{c}": float(info["rewards"][c]) for c in COMPONENTS},
+                              "terminated": bool(terminated), "truncated": bool(truncated),
+                              **{f"hint_{c}": float(w) for c, w in zip(COMPONENTS, weights, strict=True)}})
+                total += float(reward)
+                t += 1
+                done = terminated or truncated
+                push_frame(window, np.asarray(obs, np.float32)[None], np.zeros(1, dtype=bool))
+            m = info["metrics"]
+            plan = env.unwrapped.plan
+            episodes.append({**meta, "episode": j, "seed": seed, "sumo_seed": int(plan.sumo_seed),
+                             "scenario": spec.scenario, "density": density,
+                             "policy": f"checkpoint:{meta['checkpoint']}",
+                             "outcome": info["outcome"], "steps": t, "return": total, **{k: float(m[k]) for k in m}})
+        lookups = [env.drain_lookups()] if env.method.needs_hints else []
+    finally:
+        env.close()
+    return episodes, steps, lookups
+
+
+def bootstrap_ci(values: np.ndarray, resamples: int, confidence: float, seed: int) -> tuple[float, float, float]:
+    """(mean, lo, hi) of ``values [seeds, episodes]``: resample seeds, then episodes within each.
+
+    With one seed this is the ordinary episode bootstrap (the table says so in its ``ci`` column).
+    """
+    from hcrmp_data.seeding import rng
+
+    v = np.asarray(values, np.float64)
+    S, E = v.shape
+    g = rng(seed, "bootstrap")
+    pick_s = g.integers(S, size=(resamples, S))
+    pick_e = g.integers(E, size=(resamples, S, E))
+    means = v[pick_s[:, :, None], pick_e].mean(axis=(1, 2))
+    alpha = (1.0 - confidence) / 2.0
+    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
+    return float(v.mean()), float(lo), float(hi)
+
+
+def metrics_rows(episodes: Sequence[dict[str, Any]], scenario: str, density: str,
+                 config: EvalConfig) -> list[dict[str, Any]]:
+    """One metrics row per method: means and bootstrap CIs (SR and CR in percent)."""
+    from hcrmp_data.rl.schemas import METRICS
+
+    rows = []
+    for method_name in sorted({e["method"] for e in episodes}):
+        mine = [e for e in episodes if e["method"] == method_name]
+        by_seed: dict[int, list[dict[str, Any]]] = {}
+        for e in sorted(mine, key=lambda e: (e["train_seed"], e["checkpoint"], e["episode"])):
+            by_seed.setdefault(int(e["train_seed"]), []).append(e)
+        n_eps = min(len(v) for v in by_seed.values())
+        row: dict[str, Any] = {"method": method_name, "paper_row": get_method(method_name).paper_row,
+                               "scenario": scenario, "density": density, "seeds": len(by_seed), "episodes": n_eps,
+                               "ci": "seeds+episodes" if len(by_seed) > 1 else "episodes"}
+        for m in METRICS:
+            scale = 100.0 if m in ("SR", "CR") else 1.0
+            matrix = np.array([[scale * e[m] for e in eps[:n_eps]] for eps in by_seed.values()])
+            mean, lo, hi = bootstrap_ci(matrix, config.bootstrap, config.confidence,
+                                        derive_seed(0, "bootstrap", method_name, m))
+            row.update({m: mean, f"{m}_lo": lo, f"{m}_hi": hi})
+        rows.append(row)
+    return rows
+
+
+def metrics_markdown(rows: Sequence[dict[str, Any]], confidence: float) -> str:
+    from hcrmp_data.rl.schemas import METRICS
+
+    units = {"SR": "%", "CR": "%", "AS": "m/s", "TD": "m", "TS": "s", "SV": "m/s", "AV": "m/s^2"}
+    head = "| method | paper row | seeds x episodes | " + " | ".join(f"{m} ({units[m]})" for m in METRICS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(METRICS))]
+    for r in rows:
+        cells = [f"{r[m]:.2f} [{r[m + '_lo']:.2f}, {r[m + '_hi']:.2f}]" for m in METRICS]
+        lines.append(f"| {r['method']} | {r['paper_row'] or '-'} | {r['seeds']} x {r['episodes']} | "
+                     + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"Mean [{int(confidence * 100)}% CI]; CIs from a bootstrap over training seeds then episodes "
+                 f"('episodes' only when one seed). Scenario {rows[0]['scenario'] if rows else '-'}, "
+                 f"density {rows[0]['density'] if rows else '-'}. SR + CR need not be 100 (timeouts, off-road).")
+    return "\n".join(lines) + "\n"
+
+
+def metrics_csv(rows: Sequence[dict[str, Any]]) -> str:
+    import csv
+
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+__all__ = ["EVAL_RUN_SEED", "EVAL_SEED_FLAG", "StageResult", "bootstrap_ci", "curve_png", "eval_seeds",
+           "evaluate_checkpoints", "metrics_rows", "misses_table", "open_checkpoint", "resolve_ppo", "train_checkpoint",
+           "train_spec"]

@@ -19,6 +19,7 @@ from hcrmp_data.cli import query as query_commands
 from hcrmp_data.cli import rollout as rollout_commands
 from hcrmp_data.cli import sim as sim_commands
 from hcrmp_data.cli import store as store_commands
+from hcrmp_data.cli import train as train_commands
 from hcrmp_data.cli._common import Context
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.paths import resolve_home
@@ -46,7 +47,7 @@ def cli(ctx: click.Context, home: str | None) -> None:
 
 
 for module in (sim_commands, store_commands, kb_commands, rollout_commands, hints_commands, query_commands,
-               export_commands):
+               export_commands, train_commands):
     module.register(cli)
 
 

@@ -87,7 +87,8 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
     elif result.created:
         click.echo(f"built {result.artifact.id} at {result.artifact.path} ({result.artifact.manifest['content_hash']})")
     else:
-        click.echo(f"{result.artifact.id} already exists at {result.artifact.path}: nothing to do (same inputs, same id)")
+        click.echo(f"{result.artifact.id} already exists at {result.artifact.path}: nothing to do "
+                   "(same inputs, same id)")
 
 
 @click.command("eval")

@@ -43,6 +43,7 @@ class TrainConfig:
     hint_period: int = 10  # control steps between hints (10 x 0.1 s = the paper's 1 s)
     max_agents: int = 10  # observation slots of the env
     iterations: int = 0  # llm-reward reflection rounds (see docs/rl.md: not available yet)
+    semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
     scm: dict[str, Any] = field(default_factory=dict)  # overrides of hints.cache.CacheConfig
 
@@ -57,6 +58,8 @@ class TrainConfig:
         for name in ("steps", "hint_period", "max_agents"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.semantic_embedder not in ("minilm", "hash", "hybrid"):
+            raise ConfigError(f"train.semantic_embedder {self.semantic_embedder!r}: choose minilm, hash or hybrid")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

@@ -140,6 +140,7 @@ def train_spec(home: str | Path, config: TrainConfig, hints: str | None) -> tupl
     identity = {"method": method.name, "scenario": config.scenario, "density": config.density,
                 "steps": config.steps, "seed": config.seed, "hint_period": config.hint_period,
                 "max_agents": config.max_agents, "iterations": config.iterations, "ppo": to_dict(ppo),
+                "semantic_embedder": config.semantic_embedder if method.reward == "semantic" else None,
                 "scm": resolve_scm(config) if method.needs_hints else None}
     spec = ArtifactSpec(kind="checkpoint", format_version=CHECKPOINT_FORMAT, impl_version=CHECKPOINT_IMPL,
                         config=identity, inputs=inputs, determinism="platform")
@@ -186,7 +187,8 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
             holder: dict[str, Any] = {}
 
             def make_envs(fns: Sequence[Any]) -> Any:
-                holder["envs"] = make_worker_envs(fns, workers, "minilm" if method.reward == "semantic" else None)
+                holder["envs"] = make_worker_envs(fns, workers,
+                                                  config.semantic_embedder if method.reward == "semantic" else None)
                 return holder["envs"]
 
             def on_update(row: CurveRow) -> None:
@@ -455,7 +457,7 @@ def open_checkpoint(store: Any, ref: str) -> _Checkpoint:
                            allow_missing_inputs=True)
     if check.problems:
         first = check.problems[0]
-        raise HcrmpError(f"--checkpoint {artifact.id}: {first.file}: {first.problem} (the artifact does not match "
+        raise HcrmpError(f"--checkpoint {artifact.id}: {first.file}: {first.message} (the artifact does not match "
                          f"its manifest; retrain with {TRAIN_COMMAND})")
     config = dict(artifact.config)
     method = get_method(str(config.get("method")))

@@ -1,0 +1,162 @@
+"""``hcrmp-data train`` / ``eval`` end to end on SUMO, tiny budgets: determinism, errors, hostile files.
+
+One module fixture builds the inputs once (hash-embedder KB, a 1-episode scripted rollout at low
+density, surrogate hints with and without retrieval); each test trains in its own copy of that home.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+
+from hcrmp_data.cli import cli, main
+
+TINY = ["--scenario", "overtaking", "--density", "low", "--steps", "128", "--seed", "0", "--envs", "2",
+        "--set", "ppo.n_steps=64", "--set", "ppo.minibatch_size=64", "--set", "ppo.n_epochs=2",
+        "--set", "ppo.network.gru_size=16", "--set", "ppo.network.frames=2"]
+
+
+def invoke(home: Path, *args: str) -> dict[str, Any]:
+    result = CliRunner().invoke(cli, ["--home", str(home), *args, "--json"])
+    assert result.exit_code == 0, (result.output, result.exception)
+    return json.loads(result.stdout)
+
+
+def error_of(home: Path, capsys: pytest.CaptureFixture[str], *args: str) -> str:
+    """The one-line stderr of a failing command run through ``main`` (what a user sees)."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["--home", str(home), *args])
+    assert exc.value.code == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    home = tmp_path_factory.mktemp("base")
+    kb = invoke(home, "build-kb", "--embedder", "hash")["artifact"]
+    rollout = invoke(home, "rollout", "--scenario", "overtaking", "--density", "low", "--episodes", "1",
+                     "--seed", "0")["artifact"]
+    hints = invoke(home, "gen-hints", "--conditions", rollout, "--kb", kb, "--samples", "2")["artifact"]
+    plain = invoke(home, "gen-hints", "--conditions", rollout, "--samples", "2", "--no-retrieval")["artifact"]
+    return {"home": home, "kb": kb, "hints": hints, "plain": plain}
+
+
+def copy_home(base: dict[str, Any], target: Path) -> Path:
+    shutil.copytree(base["home"], target)
+    for root, dirs, files in os.walk(target):
+        for name in dirs + files:
+            os.chmod(Path(root) / name, 0o755 if name in dirs else 0o644)
+    return target
+
+
+@pytest.fixture(scope="module")
+def trained(base: dict[str, Any], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    home = copy_home(base, tmp_path_factory.mktemp("a") / "home")
+    doc = invoke(home, "train", "--method", "hcrmp", "--hints", base["hints"], *TINY)
+    return {"home": home, **doc}
+
+
+def test_train_json_and_artifact_contents(trained: dict[str, Any], base: dict[str, Any]) -> None:
+    from hcrmp_data.store import open_artifact
+
+    assert set(trained) == {"home", "artifact", "path", "sha256", "created", "summary"}
+    assert trained["sha256"].startswith("sha256:") and trained["created"]
+    art = open_artifact(trained["artifact"], trained["home"])
+    assert art.kind == "checkpoint" and art.inputs == (base["hints"], base["kb"])
+    assert {"curve", "lookups", "misses"} <= set(art.tables)
+    paths = {f["path"] for f in art.files}
+    assert {"policy/model.safetensors", "policy/config.json", "policy/state.json", "curve.png", "layout.json"} <= paths
+    assert not any(p.startswith("run/") for p in paths)  # the per-update scratch is gone
+    curve = art.table("curve").to_pylist()
+    assert [r["update"] for r in curve] == [1] and "steps_per_s" not in curve[0]
+    assert 0.0 <= curve[0]["hint_delivered"] <= 1.0
+    shares = trained["summary"]["scm"]["shares"]
+    assert sum(shares.values()) == pytest.approx(1.0)
+    assert "not installed" in trained["summary"]["tensorboard"]
+    assert set(art.table("misses").column_names) >= {"condition_json", "count"}
+
+
+def test_same_command_same_bytes_whatever_the_worker_count(trained: dict[str, Any], base: dict[str, Any],
+                                                           tmp_path: Path) -> None:
+    home = copy_home(base, tmp_path / "b")
+    again = invoke(home, "train", "--method", "hcrmp", "--hints", base["hints"], *TINY, "--workers", "1")
+    assert (again["artifact"], again["sha256"]) == (trained["artifact"], trained["sha256"])
+    ev1 = invoke(trained["home"], "eval", "--checkpoint", trained["artifact"], "--episodes", "2")
+    ev2 = invoke(home, "eval", "--checkpoint", trained["artifact"], "--episodes", "2", "--workers", "2")
+    assert (ev1["artifact"], ev1["sha256"]) == (ev2["artifact"], ev2["sha256"])
+    row = ev1["metrics"][0]
+    assert row["method"] == "hcrmp" and row["ci"] == "episodes" and row["episodes"] == 2
+    assert {"SR", "CR", "AS", "TD", "TS", "SV", "AV", "SR_lo", "AV_hi"} <= set(row)
+    out = Path(ev1["path"])
+    assert (out / "metrics.md").read_text().startswith("| method |")
+    assert (out / "metrics.csv").read_text().splitlines()[0].startswith("method,")
+    from hcrmp_data.store import open_artifact
+
+    eps = open_artifact(ev1["artifact"], trained["home"]).table("episodes").to_pylist()
+    assert all(e["seed"] >= 2**31 for e in eps) and [e["episode"] for e in eps] == [0, 1]
+
+
+def test_bad_inputs_are_one_line_errors(base: dict[str, Any], tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from hcrmp_data.store import ArtifactSpec, Store
+
+    home = copy_home(base, tmp_path / "c")
+    assert "unknown method" in error_of(home, capsys, "train", "--method", "dqn", *TINY)
+    assert "not hints" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", base["kb"], *TINY)
+    assert "--no-retrieval" in error_of(home, capsys, "train", "--method", "hcrmp-no-csa", "--hints", base["hints"],
+                                        *TINY)
+    assert "hcrmp-no-csa" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", base["plain"], *TINY)
+    assert "--hints" in error_of(home, capsys, "train", "--method", "hcrmp", *TINY)
+    assert "iterations" in error_of(home, capsys, "train", "--method", "llm-reward", "--hints", base["hints"],
+                                    "--iterations", "5", *TINY)
+    assert "--workers 3" in error_of(home, capsys, "train", "--method", "ppo", *TINY, "--workers", "3")
+    future, _ = Store(home).build(ArtifactSpec(kind="hints", format_version=2, impl_version=1, config={"v": 2}),
+                                  lambda w: w.write_json("x.json", {}))
+    assert "format version 2" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", future.id, *TINY)
+    assert "not a checkpoint" in error_of(home, capsys, "eval", "--checkpoint", base["hints"])
+    fake, _ = Store(home).build(
+        ArtifactSpec(kind="checkpoint", format_version=1, impl_version=1,
+                     config={"method": "hcrmp", "max_agents": 10, "scenario": "overtaking", "density": "low"}),
+        lambda w: w.write_json("layout.json", {"method": "hcrmp", "obs_dim": 120 - 13, "hint_features": ["lambda"]}))
+    assert "observation layout" in error_of(home, capsys, "eval", "--checkpoint", fake.id)
+
+
+def test_tampered_or_hostile_checkpoint_never_runs(trained: dict[str, Any], base: dict[str, Any], tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    home = copy_home({"home": trained["home"]}, tmp_path / "d")
+    art = home / "artifacts" / "checkpoint" / trained["artifact"]
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self) -> tuple[Any, ...]:
+            return (open, (str(marker), "w"))
+
+    (art / "policy" / "model.safetensors").write_bytes(pickle.dumps(Evil()))
+    err = error_of(home, capsys, "eval", "--checkpoint", trained["artifact"], "--episodes", "1")
+    assert "policy/model.safetensors" in err and trained["artifact"] in err
+    assert not marker.exists()
+    # even past the store's hash check, the loader refuses the pickle without running it
+    from hcrmp_data.rl.checkpoint import CheckpointError
+    from hcrmp_data.rl.ppo import load_policy
+
+    with pytest.raises(CheckpointError):
+        load_policy(art)
+    assert not marker.exists()
+
+
+def test_vlm_reward_and_mc_ppo_train(base: dict[str, Any], tmp_path: Path) -> None:
+    home = copy_home(base, tmp_path / "e")
+    vlm = invoke(home, "train", "--method", "vlm-reward", "--set", "semantic_embedder=hash", *TINY)
+    mc = invoke(home, "train", "--method", "mc-ppo", "--hints", base["hints"], *TINY)  # --hints unused: a note
+    assert vlm["summary"]["method"] == "vlm-reward" and vlm["summary"]["hints"] is None
+    assert mc["summary"]["paper_row"] == "" and mc["artifact"] != vlm["artifact"]

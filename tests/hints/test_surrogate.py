@@ -90,3 +90,22 @@ def test_rules_raise_safety_with_danger_and_density() -> None:
     danger = type(calm)(tuple(bins))
     assert rule_weights(danger)["safety"] > rule_weights(calm)["safety"] + 0.2
     assert abs(sum(rule_weights(danger).values()) - 1.0) < 1e-9
+
+
+def test_second_kind_acts_on_what_the_first_left() -> None:
+    """Dropping the only agent, then misplacing one, must not crash: the second kind is drawn from
+    what can still apply (a regression: a 1-agent condition at rate 1)."""
+    from hcrmp_data.hints.conditions import Condition
+
+    cfg = SurrogateConfig(rate=1.0, kinds={"dropped_agent": 1.0, "misplaced_agent": 1.0}, second_kind_prob=1.0)
+    base = random_conditions(1)[0].bins
+    one_agent = Condition((*base[:7], 3, 0, 0, 0, 0, 0, 0, 0, 0))
+    no_agent = Condition((*base[:7], *([0] * 9)))
+    reqs = [Request(c.prompt_hash("t"), s, s, "", c) for c in (one_agent, no_agent) for s in range(20)]
+    replies = SurrogateBackend(cfg).complete(reqs)
+    for req, reply in zip(reqs, replies, strict=True):
+        if req.condition is no_agent:
+            assert not reply.hallucinated  # nothing configured can apply to a scene with no agents
+        else:
+            assert reply.hallucinated and len(reply.hallucination_kinds) >= 1
+            assert parse_response(reply.text).ok

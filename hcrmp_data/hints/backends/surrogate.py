@@ -94,12 +94,13 @@ class SurrogateBackend:
             w = g.dirichlet(np.maximum(w, 1e-3) * 40.0 / self.temperature)
         kinds: list[str] = []
         if g.random() < cfg.rate:
-            kinds.append(self._draw_kind(g, agents, ()))
+            kinds.append(self._draw_kind(g, len(agents), ()))
             if g.random() < cfg.second_kind_prob:
-                extra = self._draw_kind(g, agents, tuple(kinds))
+                left = len(agents) - (kinds[0] == "dropped_agent")  # what the second kind can act on
+                extra = self._draw_kind(g, left, tuple(kinds))
                 if extra:
                     kinds.append(extra)
-        kinds = [k for k in kinds if k]
+        kinds = [k for k in kinds if k]  # "" when no configured kind can apply to this response
         for kind in kinds:
             if kind == "wrong_scenario":
                 others = [s for s in SCENARIO_LABELS if s != scenario]
@@ -132,9 +133,9 @@ class SurrogateBackend:
         return Reply(text=text, latency_ms=round(latency, 3), hallucinated=bool(kinds),
                      hallucination_kinds=tuple(kinds))
 
-    def _draw_kind(self, g: np.random.Generator, agents: list, taken: tuple[str, ...]) -> str:
+    def _draw_kind(self, g: np.random.Generator, n_agents: int, taken: tuple[str, ...]) -> str:
         names = [k for k in HALLUCINATION_KINDS if k not in taken and self.config.kinds.get(k, 0.0) > 0
-                 and (agents or k not in ("dropped_agent", "misplaced_agent"))]
+                 and (n_agents > 0 or k not in ("dropped_agent", "misplaced_agent"))]
         if not names:
             return ""
         p = np.array([self.config.kinds[k] for k in names], dtype=np.float64)

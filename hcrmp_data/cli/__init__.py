@@ -16,6 +16,7 @@ from hcrmp_data.cli import export as export_commands
 from hcrmp_data.cli import hints as hints_commands
 from hcrmp_data.cli import kb as kb_commands
 from hcrmp_data.cli import query as query_commands
+from hcrmp_data.cli import repro as repro_commands
 from hcrmp_data.cli import rollout as rollout_commands
 from hcrmp_data.cli import sim as sim_commands
 from hcrmp_data.cli import store as store_commands
@@ -47,7 +48,7 @@ def cli(ctx: click.Context, home: str | None) -> None:
 
 
 for module in (sim_commands, store_commands, kb_commands, rollout_commands, hints_commands, query_commands,
-               export_commands, train_commands):
+               export_commands, train_commands, repro_commands):
     module.register(cli)
 
 

@@ -1,0 +1,71 @@
+"""CLI command of the pipelines area: ``repro --profile NAME``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import click
+
+from hcrmp_data.cli._common import Context, dumps_toml, emit_json, json_option
+
+
+class _Display:
+    """One line per stage on stderr, and a progress bar for stages with items (rollout episodes)."""
+
+    def __init__(self) -> None:
+        self._bar: Any = None
+
+    def start(self, index: int, total: int, stage: str, items: int | None) -> Callable[[int], None] | None:
+        click.echo(f"[{index}/{total}] {stage} ...", err=True)
+        if items is None:
+            return None
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=items, desc=f"  {stage}", unit="ep", disable=None, leave=False)
+        return self._bar.update
+
+    def done(self, run: Any) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        state = "built" if run.created else "exists, skipped"
+        click.echo(f"      {run.stage}: {state} {run.artifact.id} ({run.seconds:.1f} s)", err=True)
+
+
+@click.command("repro")
+@click.option("--profile", "profile_name", required=True, metavar="NAME|FILE",
+              help="A profile of pipelines/ (micro, smoke, ...) or a profile TOML file.")
+@click.option("--print-config", is_flag=True, help="Print the resolved profile and exit.")
+@json_option
+@click.pass_obj
+def repro_cmd(ctx: Context, profile_name: str, print_config: bool, as_json: bool) -> None:
+    """Run a pipeline profile stage by stage (build-kb, rollout, gen-hints, report) and write its report.
+
+    \b
+    Example: hcrmp-data repro --profile smoke
+    Finished stages are skipped on a rerun (their artifacts exist); a killed run resumes.
+    --json prints {"artifact", "path", "report", "artifacts": {stage: id}} (artifact: the report's id).
+    """
+    from hcrmp_data.pipelines.config import load_profile, profile_dict
+    from hcrmp_data.pipelines.runner import run_profile
+
+    profile, path = load_profile(profile_name)
+    if print_config:
+        if as_json:
+            emit_json(profile_dict(profile))
+        else:
+            click.echo(dumps_toml(profile_dict(profile)), nl=False)
+        return
+    click.echo(f"repro: profile {profile.name} ({path}) into {ctx.home}", err=True)
+    result = run_profile(ctx.home, profile, progress=_Display())
+    doc = result.to_json()
+    if as_json:
+        emit_json(doc)
+    else:
+        click.echo(f"report {doc['artifact']}: {doc['report']}")
+
+
+def register(group: click.Group) -> None:
+    """Add this area's commands to the top-level group."""
+    group.add_command(repro_cmd)

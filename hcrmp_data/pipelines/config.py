@@ -1,0 +1,159 @@
+"""Pipeline profiles: one TOML file per profile in ``pipelines/``, loaded into typed, strict configs.
+
+A profile has a ``[pipeline]`` table (name, stages) and one table per stage, each the stage's own
+config dataclass (``[kb]`` is ``KbBuildConfig``, ``[hints]`` is ``HintsConfig``, ...), so a
+misspelled key anywhere is an error naming the file and the key. Relative paths in a profile (the KB
+corpus) are relative to the project folder that holds ``pipelines/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hcrmp_data.config import from_dict, load_toml
+from hcrmp_data.errors import ConfigError
+from hcrmp_data.hints.config import HintsConfig
+from hcrmp_data.kb.build import KbBuildConfig
+from hcrmp_data.rollout.config import DENSITIES, POLICIES, SCENARIOS, RolloutConfig
+
+PROFILES_DIR = "pipelines"  # next to the project's kb/ folder
+# Every stage the runner knows, in the order it runs them.
+STAGES: tuple[str, ...] = ("build-kb", "rollout", "gen-hints", "report")
+# Stages of the issue's chain that this build cannot run yet, with what they wait for.
+PENDING_STAGES: dict[str, str] = {
+    "train": "the train stage (issue 6, hcrmp_data.rl) has not landed in this build",
+    "eval": "the eval stage (issue 6, hcrmp_data.rl) has not landed in this build",
+}
+NEEDS: dict[str, tuple[str, ...]] = {"gen-hints": ("rollout",), "report": ()}
+
+
+@dataclass(frozen=True)
+class PipelineSection:
+    """The ``[pipeline]`` table: what the profile is and which stages it runs."""
+
+    name: str  # profile name (the file's stem by convention); in the report's id
+    description: str = ""  # one line for humans
+    stages: tuple[str, ...] = STAGES  # stages to run, a subset of STAGES in that order
+    measured: str = ""  # measured wall time, e.g. "41 s on the 2-core dev machine (2026-12-13)"
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ConfigError("pipeline.name: give the profile a name")
+        for stage in self.stages:
+            if stage in PENDING_STAGES:
+                raise ConfigError(f"pipeline.stages: {stage!r} cannot run yet: {PENDING_STAGES[stage]}")
+            if stage not in STAGES:
+                raise ConfigError(f"pipeline.stages: unknown stage {stage!r}; stages are {', '.join(STAGES)}")
+        if list(self.stages) != [s for s in STAGES if s in self.stages]:
+            raise ConfigError(f"pipeline.stages: list them in run order: {', '.join(STAGES)}")
+        for stage in self.stages:
+            for need in NEEDS.get(stage, ()):
+                if need not in self.stages:
+                    raise ConfigError(f"pipeline.stages: {stage!r} needs {need!r}")
+
+
+@dataclass(frozen=True)
+class RolloutCells:
+    """The ``[rollout]`` table: one rollout artifact per (scenario, density) cell."""
+
+    scenarios: tuple[str, ...] = SCENARIOS  # driving conditions
+    densities: tuple[str, ...] = DENSITIES  # traffic densities
+    episodes: int = 10  # episodes per cell
+    seed: int = 0  # run seed of every cell (episode seeds are paired across cells' policies)
+    policy: str = "scripted"  # scripted or random (checkpoints come from the train stage)
+    hint_period: int = 10  # control steps between two hint conditions
+    workers: int = 2  # worker processes per cell (not in the ids)
+
+    def __post_init__(self) -> None:
+        for name, values, allowed in (("scenarios", self.scenarios, SCENARIOS),
+                                      ("densities", self.densities, DENSITIES)):
+            if not values:
+                raise ConfigError(f"rollout.{name}: list at least one")
+            bad = [v for v in values if v not in allowed]
+            if bad:
+                raise ConfigError(f"rollout.{name}: unknown {bad[0]!r}; choose from {', '.join(allowed)}")
+            if len(set(values)) != len(values):
+                raise ConfigError(f"rollout.{name}: each at most once")
+        if self.policy not in POLICIES:
+            raise ConfigError(f"rollout.policy {self.policy!r}: a profile rolls out {' or '.join(POLICIES)}")
+        self.cells()  # RolloutConfig validates the rest
+
+    def cells(self) -> list[RolloutConfig]:
+        return [RolloutConfig(scenario=s, density=d, episodes=self.episodes, seed=self.seed, policy=self.policy,
+                              hint_period=self.hint_period, workers=self.workers)
+                for s in self.scenarios for d in self.densities]
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """The ``[report]`` table: what the Markdown report draws besides its tables."""
+
+    renders: int = 1  # bird's-eye PNGs per rollout cell (its first episodes); 0: none
+    dpi: int = 80  # resolution of the report's PNGs
+    window_ms: float = 1000.0  # hint delivery window: slower responses count as falling back to the cache
+
+    def __post_init__(self) -> None:
+        if self.renders < 0:
+            raise ConfigError(f"report.renders: must be >= 0, got {self.renders}")
+        if not 30 <= self.dpi <= 300:
+            raise ConfigError(f"report.dpi: choose 30..300, got {self.dpi}")
+        if self.window_ms <= 0:
+            raise ConfigError(f"report.window_ms: must be > 0, got {self.window_ms}")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A whole profile file."""
+
+    pipeline: PipelineSection  # [pipeline]
+    kb: KbBuildConfig = field(default_factory=KbBuildConfig)  # [kb]: build-kb
+    rollout: RolloutCells = field(default_factory=RolloutCells)  # [rollout]: one rollout per cell
+    hints: HintsConfig = field(default_factory=HintsConfig)  # [hints]: gen-hints over every rollout
+    report: ReportConfig = field(default_factory=ReportConfig)  # [report]
+
+    @property
+    def name(self) -> str:
+        return self.pipeline.name
+
+
+def project_root() -> Path:
+    """The folder holding ``pipelines/`` and ``kb/``: the working directory when it has them, else the checkout."""
+    cwd = Path.cwd()
+    if (cwd / PROFILES_DIR).is_dir():
+        return cwd
+    return Path(__file__).resolve().parents[2]
+
+
+def profile_path(name_or_path: str) -> Path:
+    """``smoke`` -> ``<project>/pipelines/smoke.toml``; a path to a ``.toml`` file is taken as it is."""
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml" or len(candidate.parts) > 1:
+        if not candidate.is_file():
+            raise ConfigError(f"--profile {name_or_path}: no such profile file")
+        return candidate.resolve()
+    folder = project_root() / PROFILES_DIR
+    path = folder / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+        raise ConfigError(f"--profile {name_or_path}: no {path}; profiles are: {', '.join(known) or 'none'}")
+    return path
+
+
+def load_profile(name_or_path: str) -> tuple[Profile, Path]:
+    """The validated profile and its file; relative corpus paths are made absolute against the project."""
+    path = profile_path(name_or_path)
+    data = load_toml(path)
+    profile = from_dict(Profile, data, where=str(path))
+    corpus = Path(profile.kb.corpus)
+    if not corpus.is_absolute():
+        root = path.parent.parent if path.parent.name == PROFILES_DIR else project_root()
+        profile = dataclasses.replace(profile, kb=dataclasses.replace(profile.kb, corpus=str(root / corpus)))
+    return profile, path
+
+
+def profile_dict(profile: Profile) -> dict[str, Any]:
+    """Plain dict of a profile (for --print-config and the report artifact's config)."""
+    return dataclasses.asdict(profile)

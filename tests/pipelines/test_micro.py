@@ -1,0 +1,124 @@
+"""The micro profile end to end: --json shape, report numbers from artifacts, rerun skips, kill resumes, verify."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+
+from hcrmp_data.cli import cli
+from hcrmp_data.pipelines import load_profile, plan
+from hcrmp_data.store import Store, open_artifact
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class Run:
+    home: Path
+    doc: dict[str, Any]
+    stderr: str
+
+
+def _repro(home: Path, *extra: str) -> Run:
+    result = CliRunner().invoke(cli, ["--home", str(home), "repro", "--profile", "micro", "--json", *extra],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return Run(home, json.loads(result.stdout), result.stderr)
+
+
+@pytest.fixture(scope="module")
+def micro(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    return _repro(tmp_path_factory.mktemp("micro-home"))
+
+
+def test_json_shape_and_one_artifact_per_stage(micro: Run) -> None:
+    doc = micro.doc
+    assert set(doc) == {"artifact", "path", "report", "artifacts"}
+    profile, _ = load_profile("micro")
+    assert list(doc["artifacts"]) == [stage for stage, _ in plan(profile)]
+    assert doc["artifact"] == doc["artifacts"]["report"]
+    assert Path(doc["path"]) == Store(micro.home).path_for(doc["artifact"])
+    assert Path(doc["report"]).is_file() and Path(doc["report"]).parent == Path(doc["path"])
+    kinds = {stage: open_artifact(aid, micro.home).kind for stage, aid in doc["artifacts"].items()}
+    assert kinds["build-kb"] == "kb" and kinds["gen-hints"] == "hints" and kinds["report"] == "report"
+    assert all(kinds[s] == "rollout" for s in doc["artifacts"] if s.startswith("rollout/"))
+    report = open_artifact(doc["artifact"], micro.home)
+    assert list(report.inputs) == [aid for stage, aid in doc["artifacts"].items() if stage != "report"]
+    for stage, _ in plan(profile):
+        assert f"] {stage} ..." in micro.stderr  # the per-stage progress display
+    assert "built" in micro.stderr
+
+
+def test_report_names_its_artifacts_and_takes_numbers_from_them(micro: Run) -> None:
+    text = Path(micro.doc["report"]).read_text()
+    for stage, aid in micro.doc["artifacts"].items():
+        if stage != "report":
+            assert f"`{aid}`" in text, stage
+    report = open_artifact(micro.doc["artifact"], micro.home)
+    tables = json.loads(report.file("tables.json").read_text())
+    for row in tables["rollouts"]:
+        episodes = open_artifact(row["artifact"], micro.home).table("episodes").to_pylist()
+        assert row["episodes"] == len(episodes)
+        assert row["SR"] == pytest.approx(100 * sum(e["SR"] for e in episodes) / len(episodes))
+        assert row["AS"] == pytest.approx(sum(e["AS"] for e in episodes) / len(episodes))
+        assert f"| {row['SR']:.1f} | {row['CR']:.1f} | {row['AS']:.2f} |" in text
+    hints = open_artifact(micro.doc["artifacts"]["gen-hints"], micro.home).table("hints")
+    assert tables["hints_overall"]["rows"] == hints.num_rows
+    for row in tables["hints"]:
+        conditions = open_artifact(row["artifact"], micro.home).table("conditions")
+        assert row["hint_periods"] == conditions.num_rows
+    figures = [f["path"] for f in report.manifest["files"] if f["path"].startswith("figures/")]
+    assert figures and all(f"]({f})" in text for f in figures)
+    assert "Not in this report yet" in text  # the paper's tables wait for train/eval, said so
+
+
+def test_rerun_skips_every_finished_stage(micro: Run) -> None:
+    before = [a.id for a in Store(micro.home).list()]
+    again = _repro(micro.home)
+    assert again.doc == micro.doc
+    assert [a.id for a in Store(micro.home).list()] == before
+    assert again.stderr.count("exists, skipped") == len(micro.doc["artifacts"])
+    assert "built" not in again.stderr
+
+
+def test_verify_passes_after_repro(micro: Run) -> None:
+    result = CliRunner().invoke(cli, ["--home", str(micro.home), "verify", str(micro.home), "--json"],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    assert doc["ok"] is True and doc["checked"] == len(micro.doc["artifacts"])
+
+
+def test_killed_run_resumes_to_the_same_artifacts(micro: Run, tmp_path: Path) -> None:
+    """SIGKILL a repro once its first stage is done; the rerun skips that stage and ends where an unkilled run did."""
+    home = tmp_path / "killed"
+    env = {**os.environ, "HCRMP_HOME": str(home)}
+    proc = subprocess.Popen([sys.executable, "-c", "from hcrmp_data.cli import main; main()", "repro", "--profile",
+                             "micro"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((home / "artifacts" / "kb").glob("*/manifest.json")):
+            assert proc.poll() is None, "repro ended before it could be killed"
+            assert time.monotonic() < deadline, "the kb stage did not finish in time"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the repro and the rollout workers it spawned
+        proc.wait()
+    assert not list((home / "artifacts").glob("report/*"))
+    resumed = _repro(home)
+    assert "build-kb: exists, skipped" in resumed.stderr
+    assert resumed.doc["artifacts"] == micro.doc["artifacts"]  # same configs and inputs, same ids
+    for aid in resumed.doc["artifacts"].values():  # and, on this machine, the same content
+        assert open_artifact(aid, home).manifest["content_hash"] == open_artifact(aid, micro.home).manifest[
+            "content_hash"], aid

@@ -1,0 +1,64 @@
+"""Profile files: the shipped ones load; unknown keys, stages and orders are errors naming file and key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hcrmp_data.errors import ConfigError
+from hcrmp_data.pipelines import STAGES, load_profile, plan
+
+ROOT = Path(__file__).resolve().parents[2]
+MINIMAL = '[pipeline]\nname = "t"\nstages = ["rollout", "report"]\n[rollout]\nscenarios = ["merging"]\n'
+
+
+def _write(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "pipelines" / "t.toml"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "pipelines").glob("*.toml")))
+def test_shipped_profiles_load_and_state_their_wall_time(name: str) -> None:
+    profile, path = load_profile(name)
+    assert profile.name == name == path.stem
+    assert Path(profile.kb.corpus).is_absolute() and Path(profile.kb.corpus).is_dir()
+    assert profile.pipeline.measured and "MEASURED" not in profile.pipeline.measured
+    assert [s for s, _ in plan(profile)][0] == profile.pipeline.stages[0]
+
+
+def test_micro_runs_every_available_stage() -> None:
+    profile, _ = load_profile("micro")
+    assert profile.pipeline.stages == STAGES
+
+
+def test_unknown_key_names_file_and_key(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"t\.toml.*rollout.*unknown key 'episods'"):
+        load_profile(_write(tmp_path, MINIMAL + "episods = 3\n"))
+    with pytest.raises(ConfigError, match="unknown key 'hintz'"):
+        load_profile(_write(tmp_path, MINIMAL + "[hintz]\nsamples = 2\n"))
+
+
+@pytest.mark.parametrize(("stages", "message"), [
+    ('["rollout", "train", "report"]', "cannot run yet"),
+    ('["rollout", "shuffle"]', "unknown stage 'shuffle'"),
+    ('["report", "rollout"]', "run order"),
+    ('["gen-hints", "report"]', "needs 'rollout'"),
+])
+def test_bad_stage_lists(tmp_path: Path, stages: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_profile(_write(tmp_path, f'[pipeline]\nname = "t"\nstages = {stages}\n'))
+
+
+def test_cells_and_relative_corpus(tmp_path: Path) -> None:
+    profile, _ = load_profile(_write(tmp_path, MINIMAL + 'densities = ["low", "high"]\n[kb]\ncorpus = "kb"\n'))
+    assert [s for s, _ in plan(profile)] == ["rollout/merging/low", "rollout/merging/high", "report"]
+    assert profile.kb.corpus == str(tmp_path / "kb")  # relative to the folder holding pipelines/
+    with pytest.raises(ConfigError, match="unknown 'fog'"):
+        load_profile(_write(tmp_path, MINIMAL + 'densities = ["fog"]\n'))
+    with pytest.raises(ConfigError, match="no such profile file"):
+        load_profile(str(tmp_path / "missing.toml"))
+    with pytest.raises(ConfigError, match="profiles are: .*micro"):
+        load_profile("no-such-profile")

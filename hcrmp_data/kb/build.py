@@ -8,6 +8,7 @@ anything changed writes a new one next to it; the artifact in use is never touch
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -22,6 +23,7 @@ from hcrmp_data.kb.embedders import (
     make_embedder,
 )
 from hcrmp_data.kb.priors import ATTRIBUTES
+from hcrmp_data.kb.ranking import ranking_for
 
 if TYPE_CHECKING:
     import numpy as np
@@ -31,13 +33,16 @@ if TYPE_CHECKING:
 
 KB_KIND = "kb"
 FORMAT_VERSION = 1  # layout: index.faiss + passages table + config keys below
-IMPL_VERSION = 1  # bump when this module changes the vectors or rows it writes for the same config
+IMPL_VERSION = 2  # bump when this module changes the vectors or rows it writes for the same config
+# impl 2: the spec records the ranking (fused BM25 + rule clusters for minilm) and the query normaliser
 INDEX_FILE = "index.faiss"
 PASSAGES_TABLE = "passages"
 INDEX_TYPE = "IndexFlatIP"
 THREADS = 1  # torch and FAISS threads while embedding and indexing
 DOCUMENT_TEMPLATE = "situation+text+tags-v1"  # what is embedded per passage (see passage_document)
 BUILD_COMMAND = "hcrmp-data build-kb"
+QUERY_NORMALISER = "words+no-speed-figures-v2"  # what normalise_query does (recorded in the spec)
+_SPEED_FIGURE = re.compile(r"\(?\b\d+(?:\.\d+)?\s?(?:km/h|kph|mph)\)?", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -45,7 +50,7 @@ class KbBuildConfig:
     """What ``build-kb`` builds (also the ``[kb]`` section of a pipeline file)."""
 
     corpus: str = "kb"  # corpus folder (with passages/*.jsonl), a folder of *.jsonl, or one file
-    embedder: Literal["minilm", "hash", "openai", "hybrid"] = "minilm"  # which embedder makes the vectors
+    embedder: Literal["minilm", "hash", "openai", "hybrid", "minilm-dense"] = "minilm"  # makes the vectors
     hash_dim: int = 1024  # hash (and hybrid) embedder: number of buckets
     hybrid_alpha: float = 0.7  # hybrid embedder: weight of the minilm part
     openai_base_url: str = DEFAULT_OPENAI_BASE_URL  # openai embedder: server root up to /v1
@@ -82,10 +87,14 @@ def passage_document(passage: Passage) -> str:
 
 
 def normalise_query(text: str) -> str:
-    """Query text as embedded: snake_case and key=value renderings become words.
+    """Query text as embedded and matched: speed figures dropped, snake_case and key=value become words.
 
-    "scenario=occluded_pedestrian; ego_speed_bin=3" -> "scenario occluded pedestrian; ego speed bin 3".
+    "scenario=occluded_pedestrian; ego_speed_bin=3" -> "scenario occluded pedestrian; ego speed bin 3";
+    "80 km/h limit; ego slow" -> "limit; ego slow". A speed figure says little about which rule applies,
+    but it pulls a short query towards the few passages that quote speeds (e.g. expressway gaps at
+    100 km/h); the hint pipeline still shows the figures to the LLM, only retrieval ignores them.
     """
+    text = _SPEED_FIGURE.sub(" ", text)
     return " ".join(text.replace("_", " ").replace("=", " ").split())
 
 
@@ -105,6 +114,8 @@ def kb_spec(corpus: Corpus, embedder: Embedder, dim: int) -> ArtifactSpec:
         "embedder": embedder.config(),
         "index": {"type": INDEX_TYPE, "metric": "inner_product", "normalised": True},
         "document": DOCUMENT_TEMPLATE,
+        "query": QUERY_NORMALISER,
+        "ranking": ranking_for(embedder.name).to_config(),
         "batch_size": BATCH_SIZE,
         "threads": THREADS,
     }

@@ -24,7 +24,9 @@ if TYPE_CHECKING:
 
     import numpy as np
 
-EMBEDDERS: tuple[str, ...] = ("minilm", "hash", "openai", "hybrid")
+EMBEDDERS: tuple[str, ...] = ("minilm", "hash", "openai", "hybrid", "minilm-dense")
+# minilm and minilm-dense make the same vectors; a minilm KB ranks them fused with BM25 and rule
+# clusters (hcrmp_data.kb.ranking), a minilm-dense KB by plain cosine (the baseline).
 BATCH_SIZE = 32  # fixed: batch composition changes padding, and padding can change the last float bits
 OPENAI_KEY_ENV = "OPENAI_API_KEY"
 DEFAULT_OPENAI_BASE_URL = "https://api.openai.com/v1"
@@ -205,6 +207,12 @@ class MiniLMEmbedder(Embedder):
         return _normalise(np.asarray(vectors, dtype=np.float32))
 
 
+class MiniLMDenseEmbedder(MiniLMEmbedder):
+    """The same MiniLM vectors under another name: KBs built with it rank by plain cosine."""
+
+    name = "minilm-dense"
+
+
 @contextmanager
 def _one_thread() -> Iterator[None]:
     """Run torch on one thread (a fixed reduction order), restoring the caller's setting afterwards."""
@@ -378,6 +386,8 @@ def make_embedder(name: str, options: EmbedderOptions | None = None) -> Embedder
         return HashEmbedder(dim=options.hash_dim)
     if name == "minilm":
         return MiniLMEmbedder()
+    if name == "minilm-dense":
+        return MiniLMDenseEmbedder()
     if name == "openai":
         return OpenAIEmbedder(options.openai_base_url, options.openai_model, options.openai_timeout_s)
     if name == "hybrid":

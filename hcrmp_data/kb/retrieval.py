@@ -25,10 +25,12 @@ from hcrmp_data.kb.build import (
     PASSAGES_TABLE,
     embed_passages,
     normalise_query,
+    passage_document,
 )
 from hcrmp_data.kb.corpus import Corpus, Passage
 from hcrmp_data.kb.embedders import Embedder, EmbedderOptions, make_embedder, options_from_config
 from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.ranking import RankingConfig, ranking_for
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
@@ -40,11 +42,16 @@ class KbError(HcrmpError):
 
 @dataclass(frozen=True)
 class Hit:
-    """One retrieved passage with its score (cosine similarity) and rank (1 = best)."""
+    """One retrieved passage with its score and rank (1 = best).
+
+    ``score`` is what the KB ranks by: the cosine similarity for a dense KB, the fused score
+    (``hcrmp_data.kb.ranking``) for a ``minilm`` KB; ``cosine`` is always the plain cosine.
+    """
 
     rank: int
     score: float
     passage: Passage
+    cosine: float | None = None
 
     @property
     def id(self) -> str:
@@ -61,6 +68,7 @@ class Hit:
             "rank": self.rank,
             "id": p.id,
             "score": round(self.score, 6),
+            "cosine": round(self.cosine, 6) if self.cosine is not None else None,
             "text": p.text,
             "situation": p.situation,
             "source": p.source,
@@ -101,7 +109,12 @@ class KnowledgeBase:
     """A searchable KB: the passages, their FAISS index and the embedder that made the vectors."""
 
     def __init__(
-        self, passages: Sequence[Passage], index: Any, embedder: Embedder, artifact: Artifact | None = None
+        self,
+        passages: Sequence[Passage],
+        index: Any,
+        embedder: Embedder,
+        artifact: Artifact | None = None,
+        ranking: RankingConfig | None = None,
     ) -> None:
         if int(index.ntotal) != len(passages):
             raise KbError(f"index holds {index.ntotal} vectors for {len(passages)} passages")
@@ -109,6 +122,26 @@ class KnowledgeBase:
         self.index = index
         self.embedder = embedder
         self.artifact = artifact
+        self.ranking = ranking if ranking is not None else ranking_for(embedder.name)
+        self._ranker: Any = None
+        self._vectors: Any = None
+
+    @property
+    def vectors(self) -> Any:
+        """The passage vectors (float32, row i = passage i), read back from the index once."""
+        if self._vectors is None:
+            self._vectors = self.index.reconstruct_n(0, int(self.index.ntotal))
+        return self._vectors
+
+    def _fused(self) -> Any:
+        if self._ranker is None:
+            from hcrmp_data.kb.ranking import FusedRanker
+
+            self._ranker = FusedRanker(
+                self.vectors, [passage_document(p) for p in self.passages], [p.tags for p in self.passages],
+                self.ranking,
+            )
+        return self._ranker
 
     @property
     def id(self) -> str | None:
@@ -120,7 +153,8 @@ class KnowledgeBase:
         """An in-memory KB over ``corpus`` (what ``kb eval`` uses; nothing is written)."""
         from hcrmp_data.kb.index import build_flat_index
 
-        return cls(corpus.passages, build_flat_index(embed_passages(embedder, corpus.passages)), embedder)
+        vectors = embed_passages(embedder, corpus.passages)
+        return cls(corpus.passages, build_flat_index(vectors), embedder)
 
     @classmethod
     def open(
@@ -179,7 +213,7 @@ class KnowledgeBase:
                 f"installed embedder is {query_embedder.revision!r}; the vectors would not match: rebuild "
                 f"with `{BUILD_COMMAND} --embedder {built_name}`"
             )
-        return cls(passages, index, query_embedder, artifact)
+        return cls(passages, index, query_embedder, artifact, RankingConfig.from_config(config.get("ranking")))
 
     def search(self, query: str, k: int = 3) -> Retrieval:
         """The top-k passages for one condition description."""
@@ -195,22 +229,34 @@ class KnowledgeBase:
             raise KbError(f"-k {k}: ask for at least one passage")
         if not queries:
             return []
-        vectors = self.embedder.embed([normalise_query(q) for q in queries])
+        texts = [normalise_query(q) for q in queries]
+        vectors = self.embedder.embed(texts)
         if vectors.shape[1] != int(self.index.d):
             raise KbError(
                 f"query vectors have dimension {vectors.shape[1]}, the index {self.index.d}: the embedder "
                 "does not match the one the KB was built with"
             )
-        ranked = search(self.index, vectors, k)
+        if self.ranking.dense:
+            ranked = search(self.index, vectors, k)
+            cosines = [r.scores for r in ranked]
+        else:
+            import numpy as np
+
+            ranked = self._fused().rank(vectors, texts, k)
+            passage_vectors = self.vectors
+            cosines = [
+                tuple(float(np.dot(vectors[row], passage_vectors[p])) for p in r.positions)
+                for row, r in enumerate(ranked)
+            ]
         return [
             Retrieval(
                 query=query,
                 hits=tuple(
-                    Hit(rank=i + 1, score=score, passage=self.passages[pos])
-                    for i, (pos, score) in enumerate(zip(r.positions, r.scores, strict=True))
+                    Hit(rank=i + 1, score=score, passage=self.passages[pos], cosine=cos)
+                    for i, (pos, score, cos) in enumerate(zip(r.positions, r.scores, cosine, strict=True))
                 ),
             )
-            for query, r in zip(queries, ranked, strict=True)
+            for query, r, cosine in zip(queries, ranked, cosines, strict=True)
         ]
 
     def rank_all(self, queries: Sequence[str]) -> list[list[str]]:

@@ -1,0 +1,150 @@
+"""How a KB ranks passages for a query: plain dense cosine, or the fused ``minilm`` ranking.
+
+Fused ranking (what ``--embedder minilm`` means since KB impl 2; ``minilm-dense`` is the plain cosine):
+
+1. dense: cosine of the MiniLM query vector with every passage vector (float64 from the float32 index);
+2. lexical: BM25 over the same passage documents (``hcrmp_data.kb.lexical``);
+3. fusion: ``base = (1 - a) * z(dense) + a * z(lexical)``, each z-scored over the passages for that
+   query (so the two scales meet; a query without any known term has z(lexical) = 0);
+4. rule clusters: the corpus states many rules several times (one per instrument), and a query that
+   matches one restatement is answered by all of them. Two passages are neighbours when their
+   passage vectors have cosine >= ``cluster_cosine`` or their tag sets have Jaccard >=
+   ``cluster_tag_jaccard``; both come from the corpus alone (never from eval labels). The final
+   score is ``base + g * max(base over the passage and its neighbours)``, which pulls the
+   restatements of a strongly matched rule up together.
+
+Scores are rounded to ``TIE_DECIMALS`` and ties broken by position (= by id), as for dense search.
+Everything is float64 NumPy in a fixed order, so the same KB and query give the same ranking.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+from hcrmp_data.kb.index import TIE_DECIMALS, Ranked
+from hcrmp_data.kb.lexical import BM25_B, BM25_K1, BM25_REVISION, Bm25
+
+if TYPE_CHECKING:
+    import numpy as np
+
+FUSED_EMBEDDERS = frozenset({"minilm"})  # embedders whose KBs rank with the fused pipeline by default
+
+
+@dataclass(frozen=True)
+class RankingConfig:
+    """The ranking recorded in a KB's spec; ``dense`` when both weights are zero."""
+
+    lexical_weight: float = 0.0  # a: weight of z(BM25) against z(cosine)
+    cluster_weight: float = 0.0  # g: weight of the best score in the passage's rule cluster
+    cluster_cosine: float = 0.7  # passage-passage cosine that makes two passages neighbours
+    cluster_tag_jaccard: float = 0.25  # tag-set Jaccard that makes two passages neighbours
+    bm25_k1: float = BM25_K1
+    bm25_b: float = BM25_B
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.lexical_weight < 1.0:
+            raise ValueError(f"lexical_weight={self.lexical_weight}: must lie in [0, 1)")
+        if self.cluster_weight < 0.0:
+            raise ValueError(f"cluster_weight={self.cluster_weight}: must be >= 0")
+
+    @property
+    def dense(self) -> bool:
+        return self.lexical_weight == 0.0 and self.cluster_weight == 0.0
+
+    def to_config(self) -> dict[str, Any]:
+        if self.dense:
+            return {"name": "dense"}
+        return {"name": "fused", "lexical": BM25_REVISION, "normalise": "zscore", **asdict(self)}
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any] | None) -> RankingConfig:
+        """The inverse of ``to_config``; a KB without a ranking entry (impl 1) ranks dense."""
+        if not config or config.get("name") == "dense":
+            return DENSE
+        fields = {k: float(config[k]) for k in asdict(DENSE) if k in config}
+        return cls(**fields)
+
+
+DENSE = RankingConfig()
+FUSED = RankingConfig(lexical_weight=0.3, cluster_weight=0.5)  # weights chosen on the dev split only
+
+
+def ranking_for(embedder_name: str) -> RankingConfig:
+    """The default ranking of KBs built with ``embedder_name``."""
+    return FUSED if embedder_name in FUSED_EMBEDDERS else DENSE
+
+
+def zscore(scores: np.ndarray) -> np.ndarray:
+    """Row-wise (x - mean) / std; a constant row becomes zeros."""
+
+    mean = scores.mean(axis=1, keepdims=True)
+    std = scores.std(axis=1, keepdims=True)
+    std[std == 0.0] = 1.0
+    return (scores - mean) / std
+
+
+def cluster_adjacency(vectors: np.ndarray, tags: Sequence[Sequence[str]], config: RankingConfig) -> np.ndarray:
+    """Boolean ``(n, n)``: passage j is in passage i's rule cluster (always including i itself)."""
+    import numpy as np
+
+    matrix = np.asarray(vectors, dtype=np.float64)
+    cosine = np.round(matrix @ matrix.T, TIE_DECIMALS)
+    adjacency = cosine >= config.cluster_cosine
+    sets = [frozenset(t) for t in tags]
+    for i, a in enumerate(sets):
+        for j in range(i + 1, len(sets)):
+            union = len(a | sets[j])
+            if union and len(a & sets[j]) / union >= config.cluster_tag_jaccard:
+                adjacency[i, j] = adjacency[j, i] = True
+    np.fill_diagonal(adjacency, True)
+    return adjacency
+
+
+class FusedRanker:
+    """Dense + BM25 + rule-cluster ranking over one KB's passages (see the module docstring)."""
+
+    def __init__(
+        self, vectors: np.ndarray, documents: Sequence[str], tags: Sequence[Sequence[str]], config: RankingConfig
+    ) -> None:
+        import numpy as np
+
+        if len(vectors) != len(documents) or len(documents) != len(tags):
+            raise ValueError("vectors, documents and tags must have one row per passage")
+        self.config = config
+        self.vectors = np.ascontiguousarray(vectors, dtype=np.float64)
+        self.bm25 = Bm25(documents, k1=config.bm25_k1, b=config.bm25_b)
+        self.adjacency = cluster_adjacency(self.vectors, tags, config)
+        self._neighbours = [np.flatnonzero(row) for row in self.adjacency]
+
+    def scores(self, query_vectors: np.ndarray, query_texts: Sequence[str]) -> np.ndarray:
+        """``(len(queries), n)`` float64 final scores."""
+        import numpy as np
+
+        dense = np.asarray(query_vectors, dtype=np.float64) @ self.vectors.T
+        a, g = self.config.lexical_weight, self.config.cluster_weight
+        if a > 0.0:
+            base = (1.0 - a) * zscore(dense) + a * zscore(self.bm25.scores(query_texts))
+        else:
+            base = dense
+        if g == 0.0:
+            return base
+        best = np.empty_like(base)
+        for j, members in enumerate(self._neighbours):
+            best[:, j] = base[:, members].max(axis=1)
+        return base + g * best
+
+    def rank(self, query_vectors: np.ndarray, query_texts: Sequence[str], k: int) -> list[Ranked]:
+        """Top-``k`` positions and scores per query, ties (to ``TIE_DECIMALS``) broken by position."""
+        import numpy as np
+
+        scores = self.scores(query_vectors, query_texts)
+        n = scores.shape[1]
+        k = min(k, n)
+        positions = np.arange(n)
+        out = []
+        for row in scores:
+            order = np.lexsort((positions, -np.round(row, TIE_DECIMALS)))[:k]
+            out.append(Ranked(positions=tuple(int(p) for p in order), scores=tuple(float(row[p]) for p in order)))
+        return out

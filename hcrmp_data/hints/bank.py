@@ -1,11 +1,17 @@
-"""The SCM memory bank's nearest-neighbour index: exact while small, HNSW (single-threaded) when large.
+"""The SCM memory bank's nearest-neighbour index: a coarse first level on the scenario, then exact or HNSW.
 
 Entries are the structured condition vectors (``conditions.condition_vector``), one per distinct
-condition key; re-adding a key replaces its payload, not its vector. Below ``exact_below`` entries a
-numpy scan gives the exact nearest (ties to the earliest entry). From then on a FAISS HNSW graph,
-built and searched on one thread in insertion order (so the same run gives the same graph and
-answers), proposes ``candidates`` neighbours that are re-ranked exactly by (distance, entry); the
-benchmark reports its agreement with brute force next to the latencies.
+condition key; re-adding a key keeps its vector (the cache replaces the hint it points to).
+
+First level: one partition per scenario class (the key's leading field). The vector's scenario
+one-hot is weighted so that any two conditions of different scenarios are farther apart
+(>= 3 * sqrt(2) = 4.24) than any two of the same scenario (<= 3.57, every other field at its
+extreme), so the nearest entry lies in the query's own partition whenever that partition has one;
+only an empty partition sends the search to the others. Within a partition: below ``exact_below``
+entries a numpy scan gives the exact nearest (ties to the earliest entry); from then on a FAISS HNSW
+graph, built and searched on one thread in insertion order (the same run gives the same graph and
+answers), proposes ``candidates`` neighbours that are re-ranked exactly by (distance, entry).
+``bench scm`` reports its agreement with brute force next to the latencies.
 """
 
 from __future__ import annotations
@@ -19,102 +25,145 @@ import numpy as np
 class BankConfig:
     """Index settings (``SemanticCache`` passes them through)."""
 
-    exact_below: int = 4096  # entries under which the numpy scan is used (exact)
+    exact_below: int = 1024  # entries of a partition under which the numpy scan is used (exact)
     hnsw_m: int = 16  # HNSW graph degree
     ef_construction: int = 64  # HNSW build beam
     ef_search: int = 32  # HNSW search beam
     candidates: int = 8  # neighbours re-ranked exactly
 
 
-class NearestBank:
-    """Vectors keyed by an integer condition key; ``nearest(q)`` is the closest entry's position."""
+class _Partition:
+    """One first-level cell: its vectors, their bank positions, and an HNSW graph once large."""
 
-    def __init__(self, dim: int, config: BankConfig | None = None) -> None:
+    def __init__(self, dim: int, config: BankConfig) -> None:
         self.dim = dim
-        self.config = config or BankConfig()
-        self._vectors = np.zeros((1024, dim), dtype=np.float32)
-        self._n = 0
-        self._slot: dict[int, int] = {}
-        self._hnsw = None
+        self.config = config
+        self.vectors = np.zeros((256, dim), dtype=np.float32)
+        self.positions = np.zeros(256, dtype=np.int64)
+        self.n = 0
+        self.hnsw = None
 
-    def __len__(self) -> int:
-        return self._n
+    def add(self, position: int, vector: np.ndarray) -> None:
+        if self.n == len(self.vectors):
+            self.vectors = np.concatenate([self.vectors, np.zeros_like(self.vectors)])
+            self.positions = np.concatenate([self.positions, np.zeros_like(self.positions)])
+        self.vectors[self.n] = vector
+        self.positions[self.n] = position
+        self.n += 1
+        if self.hnsw is not None:
+            self.hnsw.add(self.vectors[self.n - 1 : self.n])
+        elif self.n >= self.config.exact_below:
+            self.build()
 
-    def position(self, key: int) -> int | None:
-        """Entry position of a key, or None."""
-        return self._slot.get(int(key))
-
-    def add(self, key: int, vector: np.ndarray) -> int:
-        """Insert (or find) the entry of ``key``; returns its position."""
-        key = int(key)
-        pos = self._slot.get(key)
-        if pos is not None:
-            return pos
-        if self._n == len(self._vectors):
-            self._vectors = np.concatenate([self._vectors, np.zeros_like(self._vectors)])
-        pos = self._n
-        self._vectors[pos] = vector
-        self._n += 1
-        self._slot[key] = pos
-        if self._hnsw is not None:
-            self._hnsw.add(self._vectors[pos : pos + 1])
-        elif self._n >= self.config.exact_below:
-            self._build_hnsw()
-        return pos
-
-    def add_many(self, keys: np.ndarray, vectors: np.ndarray) -> None:
-        """Bulk insert (benchmarks): new keys in order, then one HNSW batch add when large.
-
-        Deterministic, but FAISS inserts a batch by graph level, so the graph can differ from adding
-        the same entries one by one; runs use ``add`` (what they received, in order).
-        """
-        fresh = []
-        for key, vec in zip(keys, vectors, strict=True):
-            key = int(key)
-            if key in self._slot:
-                continue
-            while self._n + len(fresh) >= len(self._vectors):
-                self._vectors = np.concatenate([self._vectors, np.zeros_like(self._vectors)])
-            self._slot[key] = self._n + len(fresh)
-            self._vectors[self._n + len(fresh)] = vec
-            fresh.append(key)
-        start = self._n
-        self._n += len(fresh)
-        if self._hnsw is not None:
-            self._hnsw.add(self._vectors[start : self._n])
-        elif self._n >= self.config.exact_below:
-            self._build_hnsw()
-
-    def _build_hnsw(self) -> None:
+    def build(self) -> None:
         import faiss
 
         faiss.omp_set_num_threads(1)
         index = faiss.IndexHNSWFlat(self.dim, self.config.hnsw_m)
         index.hnsw.efConstruction = self.config.ef_construction
         index.hnsw.efSearch = self.config.ef_search
-        index.add(self._vectors[: self._n])
-        self._hnsw = index
+        index.add(self.vectors[: self.n])
+        self.hnsw = index
 
-    def nearest(self, query: np.ndarray, exclude: int | None = None) -> tuple[int, float]:
-        """(position, Euclidean distance) of the nearest entry other than ``exclude``; (-1, inf) if none."""
-        if self._n - (exclude is not None) <= 0:
-            return -1, float("inf")
-        q = np.asarray(query, dtype=np.float32).reshape(1, self.dim)
-        if self._hnsw is None:
-            return self.brute_force(q[0], exclude)
-        _, idx = self._hnsw.search(q, self.config.candidates + 1)
-        cand = idx[0][(idx[0] >= 0) & (idx[0] != (-2 if exclude is None else exclude))]
-        d2 = ((self._vectors[cand] - q) ** 2).sum(axis=1)
-        order = np.lexsort((cand, d2))
-        best = int(cand[order[0]])
-        return best, float(np.sqrt(d2[order[0]]))
+    def nearest(self, q: np.ndarray, exclude: int, exact: bool = False) -> tuple[int, float]:
+        """(bank position, squared distance) of the nearest entry other than bank position ``exclude``."""
+        if self.hnsw is None or exact:
+            d2 = ((self.vectors[: self.n] - q) ** 2).sum(axis=1)
+            if exclude >= 0:
+                d2[self.positions[: self.n] == exclude] = np.inf
+            i = int(np.argmin(d2))
+            return (int(self.positions[i]), float(d2[i])) if np.isfinite(d2[i]) else (-1, np.inf)
+        _, idx = self.hnsw.search(q.reshape(1, self.dim), self.config.candidates + 1)
+        local = idx[0][idx[0] >= 0]
+        pos = self.positions[local]
+        keep = pos != exclude
+        local, pos = local[keep], pos[keep]
+        if len(local) == 0:
+            return -1, np.inf
+        d2 = ((self.vectors[local] - q) ** 2).sum(axis=1)
+        best = np.lexsort((pos, d2))[0]
+        return int(pos[best]), float(d2[best])
+
+
+class NearestBank:
+    """Vectors keyed by an integer condition key, partitioned by scenario; ``nearest(q, part)``."""
+
+    def __init__(self, dim: int, config: BankConfig | None = None) -> None:
+        self.dim = dim
+        self.config = config or BankConfig()
+        self._parts: dict[int, _Partition] = {}
+        self._slot: dict[int, int] = {}
+
+    def __len__(self) -> int:
+        return len(self._slot)
+
+    def position(self, key: int) -> int | None:
+        """Entry position of a key, or None."""
+        return self._slot.get(int(key))
+
+    def add(self, key: int, vector: np.ndarray, part: int = 0) -> int:
+        """Insert (or find) the entry of ``key`` in first-level cell ``part``; returns its position."""
+        key = int(key)
+        pos = self._slot.get(key)
+        if pos is not None:
+            return pos
+        pos = len(self._slot)
+        self._slot[key] = pos
+        if part not in self._parts:
+            self._parts[part] = _Partition(self.dim, self.config)
+        self._parts[part].add(pos, np.asarray(vector, dtype=np.float32))
+        return pos
+
+    def add_many(self, keys: np.ndarray, vectors: np.ndarray, parts: np.ndarray) -> None:
+        """Bulk insert (benchmarks): like ``add`` in order, with one HNSW build per large partition.
+
+        Deterministic, but FAISS inserts a batch by graph level, so a graph can differ from adding
+        the same entries one by one; runs use ``add`` (what they received, in order).
+        """
+        exact_below = self.config.exact_below
+        self.config = BankConfig(**{**self.config.__dict__, "exact_below": 1 << 62})
+        for part in self._parts.values():
+            part.config = self.config
+        try:
+            for key, vec, part in zip(keys, vectors, parts, strict=True):
+                self.add(int(key), vec, int(part))
+        finally:
+            self.config = BankConfig(**{**self.config.__dict__, "exact_below": exact_below})
+            for p in self._parts.values():
+                p.config = self.config
+                if p.hnsw is None and p.n >= exact_below:
+                    p.build()
+
+    def nearest(self, query: np.ndarray, part: int = 0, exclude: int | None = None,
+                exact: bool = False) -> tuple[int, float]:
+        """(position, Euclidean distance) of the nearest entry other than ``exclude``; (-1, inf) if none.
+
+        Searches the query's own partition; only when it holds no (other) entry, all the others.
+        ``exact=True`` scans instead of using HNSW (the brute-force reference).
+        """
+        q = np.asarray(query, dtype=np.float32).reshape(self.dim)
+        ex = -1 if exclude is None else int(exclude)
+        own = self._parts.get(part)
+        if own is not None:
+            pos, d2 = own.nearest(q, ex, exact)
+            if pos >= 0:
+                return pos, float(np.sqrt(d2))
+        best = (-1, np.inf)
+        for other_part, other in sorted(self._parts.items()):
+            if other_part == part:
+                continue
+            pos, d2 = other.nearest(q, ex, exact)
+            if pos >= 0 and (d2, pos) < (best[1], best[0]):
+                best = (pos, d2)
+        return best[0], float(np.sqrt(best[1]))
 
     def brute_force(self, query: np.ndarray, exclude: int | None = None) -> tuple[int, float]:
-        """The exact nearest by a full numpy scan (ties: the earliest entry)."""
-        if self._n - (exclude is not None) <= 0:
-            return -1, float("inf")
-        d2 = ((self._vectors[: self._n] - np.asarray(query, dtype=np.float32)) ** 2).sum(axis=1)
-        if exclude is not None:
-            d2[exclude] = np.inf
-        best = int(np.argmin(d2))
-        return best, float(np.sqrt(d2[best]))
+        """The exact nearest over every entry by a full numpy scan of all partitions (the baseline)."""
+        q = np.asarray(query, dtype=np.float32).reshape(self.dim)
+        ex = -1 if exclude is None else int(exclude)
+        best = (-1, np.inf)
+        for part in self._parts.values():
+            pos, d2 = part.nearest(q, ex, exact=True)
+            if pos >= 0 and (d2, pos) < (best[1], best[0]):
+                best = (pos, d2)
+        return best[0], float(np.sqrt(best[1]))

@@ -17,8 +17,8 @@ from hcrmp_data.hints.conditions import FIELDS, GRID_SIZE, Condition, vectors_fr
 from hcrmp_data.seeding import rng
 
 
-def random_conditions(n: int, seed: int, purpose: str) -> tuple[np.ndarray, np.ndarray]:
-    """(keys, SCM vectors) of ``n`` distinct conditions drawn uniformly from the grid."""
+def random_conditions(n: int, seed: int, purpose: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(keys, SCM vectors, scenario bins) of ``n`` distinct conditions drawn uniformly from the grid."""
     g = rng(seed, "bench", purpose)
     keys = np.unique(g.integers(0, GRID_SIZE, size=int(n * 1.05) + 16))
     keys = g.permutation(keys)[:n]
@@ -28,7 +28,7 @@ def random_conditions(n: int, seed: int, purpose: str) -> tuple[np.ndarray, np.n
         size = FIELDS[j][1]
         bins[:, j] = rest % size
         rest //= size
-    return keys, vectors_from_bins(bins)
+    return keys, vectors_from_bins(bins), bins[:, 0]
 
 
 def _quantiles_us(samples_ns: list[int]) -> tuple[float, float]:
@@ -40,8 +40,10 @@ def bench_scm(sizes: tuple[int, ...] = (10_000, 100_000), queries: int = 2000, b
               seed: int = 0) -> dict[str, dict[str, float]]:
     """p50/p99 of the bank's fallback search, and the brute-force p99, per bank size (microseconds).
 
-    The extra keys (``recall``, ``build_s``, ``bruteforce_p50_us``) are dropped by ``bench scm --json``,
-    which prints exactly the documented shape.
+    Latencies are wall-clock; the ``cpu_*`` keys are the same searches in thread CPU time (what a
+    search costs when other processes preempt this one). The extra keys (``recall``, ``build_s``,
+    ``cpu_*``, ``bruteforce_p50_us``) are dropped by ``bench scm --json``, which prints exactly the
+    documented shape.
     """
     import faiss
 
@@ -51,31 +53,37 @@ def bench_scm(sizes: tuple[int, ...] = (10_000, 100_000), queries: int = 2000, b
     faiss.omp_set_num_threads(1)
     out: dict[str, dict[str, float]] = {}
     for size in sizes:
-        keys, vecs = random_conditions(size, seed, f"bank-{size}")
-        _, qs = random_conditions(queries, seed, f"queries-{size}")
+        keys, vecs, parts = random_conditions(size, seed, f"bank-{size}")
+        _, qs, q_parts = random_conditions(queries, seed, f"queries-{size}")
         bank = NearestBank(VECTOR_DIM)
         t0 = time.perf_counter()
-        bank.add_many(keys, vecs)
+        bank.add_many(keys, vecs, parts)
         build_s = time.perf_counter() - t0
-        for q in qs[:50]:  # warm-up
-            bank.nearest(q)
-        fast_ns, found = [], []
-        for q in qs:
-            t = time.perf_counter_ns()
-            pos, dist = bank.nearest(q)
-            fast_ns.append(time.perf_counter_ns() - t)
+        for q, part in zip(qs[:50], q_parts[:50], strict=True):  # warm-up
+            bank.nearest(q, int(part))
+        fast_ns, fast_cpu, found = [], [], []
+        wall, cpu = time.perf_counter_ns, time.thread_time_ns
+        for q, part in zip(qs, q_parts.tolist(), strict=True):
+            c, t = cpu(), wall()
+            pos, dist = bank.nearest(q, part)
+            fast_ns.append(wall() - t)
+            fast_cpu.append(cpu() - c)
             found.append(dist)
-        brute_ns, agree = [], 0
+        brute_ns, brute_cpu, agree = [], [], 0
         for i, q in enumerate(qs[:brute_queries]):
-            t = time.perf_counter_ns()
+            c, t = cpu(), wall()
             _, dist = bank.brute_force(q)
-            brute_ns.append(time.perf_counter_ns() - t)
+            brute_ns.append(wall() - t)
+            brute_cpu.append(cpu() - c)
             agree += abs(dist - found[i]) <= 1e-6
         p50, p99 = _quantiles_us(fast_ns)
         b50, b99 = _quantiles_us(brute_ns)
+        c50, c99 = _quantiles_us(fast_cpu)
+        _, bc99 = _quantiles_us(brute_cpu)
         out[str(size)] = {"p50_us": round(p50, 1), "p99_us": round(p99, 1), "bruteforce_p99_us": round(b99, 1),
-                          "bruteforce_p50_us": round(b50, 1), "recall": agree / min(brute_queries, len(qs)),
-                          "build_s": round(build_s, 3)}
+                          "bruteforce_p50_us": round(b50, 1), "cpu_p50_us": round(c50, 1),
+                          "cpu_p99_us": round(c99, 1), "bruteforce_cpu_p99_us": round(bc99, 1),
+                          "recall": agree / min(brute_queries, len(qs)), "build_s": round(build_s, 3)}
     return out
 
 
@@ -91,7 +99,7 @@ def bench_hints(conditions: int = 1000, samples: int = 4, openai_requests: int =
     from hcrmp_data.hints.prompts import TEMPLATE_VERSION, render_prompt
     from hcrmp_data.kb.priors import WeightPrior
 
-    keys, _ = random_conditions(conditions, seed, "hints")
+    keys, _, _ = random_conditions(conditions, seed, "hints")
     conds = {Condition.from_key(int(k)).prompt_hash(TEMPLATE_VERSION): Condition.from_key(int(k)) for k in keys}
     prior = WeightPrior(lo=(0.4, 0.1, 0.05), hi=(0.9, 0.5, 0.4))
     retrieved = [_Retrieved(("p-001", "p-002", "p-003"), (0.9, 0.8, 0.7), ("rule a", "rule b", "rule c"),

@@ -165,7 +165,7 @@ class SemanticCache:
                 self._insert(Condition.from_json(texts[ph]), ph, first)
 
     def _insert(self, condition: Condition, ph: str, sample: _Sample) -> None:
-        pos = self.bank.add(condition.key, condition_vector(condition))
+        pos = self.bank.add(condition.key, condition_vector(condition), condition["scenario"])
         if pos == len(self._payload):
             self._payload.append((ph, sample))
         else:
@@ -207,7 +207,7 @@ class SemanticCache:
 
     def _fallback(self, condition: Condition, outcome: str) -> CachedHint:
         exclude = self.bank.position(condition.key) if self.config.exclude_same_condition else None
-        pos, dist = self.bank.nearest(condition_vector(condition), exclude=exclude)
+        pos, dist = self.bank.nearest(condition_vector(condition), condition["scenario"], exclude=exclude)
         if pos < 0:
             zeros_s, zeros_o = np.zeros(SCENARIO_DIM, np.float32), np.zeros(OBJECT_DIM, np.float32)
             return CachedHint("bank_empty->default", zeros_s, zeros_o, np.array(self.config.default_weights), None,

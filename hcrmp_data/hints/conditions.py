@@ -252,9 +252,11 @@ def condition_from_obs(obs: np.ndarray, scenario: str, density: str, max_agents:
 
 
 # The structured vector the Semantic Cache searches: every bin scaled to [0, 1] and weighted, scenario
-# one-hot. Weights say how much a one-bin difference matters; the scenario class dominates.
+# one-hot. Weights say how much a one-bin difference matters. The scenario class dominates: two
+# conditions of different scenarios are >= 3 * sqrt(2) = 4.24 apart, two of one scenario <= 3.57
+# (sqrt of the sum of the other weights squared), which lets the bank partition by scenario exactly.
 VECTOR_DIM = len(SCENARIO_CLASSES) + len(FIELDS) - 1
-_VECTOR_WEIGHTS = {"scenario": 2.0, "density": 1.0, "speed_limit": 0.5, "ego_speed": 1.0, "lane_end": 1.0,
+_VECTOR_WEIGHTS = {"scenario": 3.0, "density": 1.0, "speed_limit": 0.5, "ego_speed": 1.0, "lane_end": 1.0,
                    "lane_pos": 0.5, "parked": 0.5}
 _OBJECT_WEIGHT = 1.0
 

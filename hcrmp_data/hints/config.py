@@ -90,6 +90,11 @@ class HintsConfig:
             raise ConfigError(f"hints.temperature: {self.temperature} is outside [0, 2]")
         if self.top_k < 1:
             raise ConfigError(f"hints.top_k: must be >= 1, got {self.top_k}")
+        if self.backend == "openai" and self.samples > 1 and self.temperature == 0.0:
+            raise ConfigError(
+                f"hints.temperature (--temperature) 0 with {self.samples} samples: a real LLM at temperature 0 "
+                "repeats one answer; use a temperature > 0 (default 0.7) or --samples 1"
+            )
 
     def identity(self) -> dict[str, Any]:
         """The config as it enters the artifact id: only the chosen backend's section, no concurrency."""

@@ -7,7 +7,7 @@ import pytest
 
 from hcrmp_data.hints.bank import BankConfig, NearestBank
 from hcrmp_data.hints.cache import OUTCOMES, CacheConfig, SemanticCache
-from hcrmp_data.hints.conditions import VECTOR_DIM, Condition
+from hcrmp_data.hints.conditions import VECTOR_DIM, Condition, condition_vector, condition_vectors
 from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.hints.gen import gen_hints
 
@@ -111,21 +111,38 @@ def test_same_condition_entry_can_be_allowed(hints) -> None:  # noqa: ANN001
 
 
 def test_bank_hnsw_agrees_with_brute_force_and_is_deterministic() -> None:
-    g = np.random.default_rng(0)
-    vecs = g.integers(0, 4, size=(3000, VECTOR_DIM)).astype(np.float32) / 3
-    queries = g.integers(0, 4, size=(200, VECTOR_DIM)).astype(np.float32) / 3
+    conds = random_conditions(3000, seed=5)
+    vecs = condition_vectors(conds)
+    queries = random_conditions(200, seed=6)
     banks = []
     for _ in range(2):
-        bank = NearestBank(VECTOR_DIM, BankConfig(exact_below=500))
-        for key, v in enumerate(vecs):
-            bank.add(key, v)
+        bank = NearestBank(VECTOR_DIM, BankConfig(exact_below=300))
+        for key, (c, v) in enumerate(zip(conds, vecs, strict=True)):
+            bank.add(key, v, c["scenario"])
         banks.append(bank)
-    assert banks[0]._hnsw is not None
-    answers = [[b.nearest(q) for q in queries] for b in banks]
+    assert all(p.hnsw is not None for p in banks[0]._parts.values())
+    answers = [[b.nearest(condition_vector(q), q["scenario"]) for q in queries] for b in banks]
     assert answers[0] == answers[1]
-    agree = np.mean([abs(d - banks[0].brute_force(q)[1]) < 1e-6 for q, (_, d) in zip(queries, answers[0],
-                                                                                    strict=True)])
+    agree = np.mean([abs(d - banks[0].brute_force(condition_vector(q))[1]) < 1e-6
+                     for q, (_, d) in zip(queries, answers[0], strict=True)])
     assert agree > 0.95
-    pos, _ = banks[0].nearest(vecs[5], exclude=5)
+    pos, _ = banks[0].nearest(vecs[5], conds[5]["scenario"], exclude=5)
     assert pos != 5
-    assert banks[0].add(5, vecs[5]) == 5 and len(banks[0]) == 3000  # a known key is not added twice
+    assert banks[0].add(5, vecs[5], conds[5]["scenario"]) == 5 and len(banks[0]) == 3000
+
+
+def test_scenario_partition_is_exact() -> None:
+    """Same-scenario conditions are always nearer than other-scenario ones, so partitioning loses nothing."""
+    from hcrmp_data.hints.conditions import FIELDS
+
+    lo = Condition(tuple([0] + [0] * (len(FIELDS) - 1)))
+    hi = Condition(tuple([0] + [n - 1 for _, n in FIELDS[1:]]))
+    other = Condition(tuple([1, *lo.bins[1:]]))
+    within_max = np.linalg.norm(condition_vector(lo) - condition_vector(hi))
+    across_min = np.linalg.norm(condition_vector(lo) - condition_vector(other))
+    assert within_max < across_min
+    bank = NearestBank(VECTOR_DIM)
+    bank.add(hi.key, condition_vector(hi), 0)
+    bank.add(other.key, condition_vector(other), 1)
+    assert bank.nearest(condition_vector(lo), 0) == bank.brute_force(condition_vector(lo))
+    assert bank.nearest(condition_vector(lo), 2)[0] >= 0  # an empty partition searches the others

@@ -102,4 +102,4 @@ def test_condition_vector_separates_scenarios_first() -> None:
     c = Condition(tuple([0, *a.bins[1:7], *([3] * 9)]))
     va, vb, vc = (condition_vector(x) for x in (a, b, c))
     assert va.dtype == np.float32 and va.shape == (VECTOR_DIM,)
-    assert np.linalg.norm(va - vb) > 0 and np.linalg.norm(va - vc) > np.linalg.norm(va - vb)
+    assert np.linalg.norm(va - vb) > np.linalg.norm(va - vc) > 0  # another scenario is farther than any object

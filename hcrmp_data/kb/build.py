@@ -99,8 +99,22 @@ def normalise_query(text: str) -> str:
 
 
 def embed_passages(embedder: Embedder, passages: tuple[Passage, ...]) -> np.ndarray:
-    """Vectors for the passages in their (id) order; what both the index and ``kb eval`` use."""
-    return embedder.embed([passage_document(p) for p in passages])
+    """Vectors for the passages in their (id) order; what both the index and ``kb eval`` use.
+
+    With a ranking whose ``text_weight`` w is positive (``minilm``), a passage's vector is the
+    normalised ``v(document) + w * v(text)``: the rule text embedded on its own as well, pooled into
+    one unit vector, so that the rule's own wording counts next to the situation-led document.
+    """
+    import numpy as np
+
+    from hcrmp_data.kb.embedders import _normalise
+
+    vectors = embedder.embed([passage_document(p) for p in passages])
+    weight = ranking_for(embedder.name).text_weight
+    if weight > 0.0 and len(passages):
+        texts = embedder.embed([p.text for p in passages])
+        vectors = _normalise(vectors + np.float32(weight) * texts)
+    return vectors
 
 
 def kb_spec(corpus: Corpus, embedder: Embedder, dim: int) -> ArtifactSpec:

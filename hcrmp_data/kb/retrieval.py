@@ -138,7 +138,9 @@ class KnowledgeBase:
             from hcrmp_data.kb.ranking import FusedRanker
 
             self._ranker = FusedRanker(
-                self.vectors, [passage_document(p) for p in self.passages], [p.tags for p in self.passages],
+                self.vectors,
+                [passage_document(p) for p in self.passages],
+                [p.tags for p in self.passages],
                 self.ranking,
             )
         return self._ranker

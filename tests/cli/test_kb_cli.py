@@ -31,7 +31,8 @@ def test_build_search_eval_json(tmp_path: Path) -> None:
 
     hits = _run(tmp_path, "kb", "search", "a child runs out between parked cars", "-k", "3", "--json")
     assert isinstance(hits, list) and len(hits) == 3
-    assert {"id", "score", "text", "source", "tags", "provision", "prior", "rank"} <= set(hits[0])
+    assert {"id", "score", "cosine", "text", "source", "tags", "provision", "prior", "rank"} <= set(hits[0])
+    assert hits[0]["cosine"] == hits[0]["score"]  # a hash KB ranks by plain cosine
     assert [h["rank"] for h in hits] == [1, 2, 3]
     by_id = _run(tmp_path, "kb", "search", "zip merge", "-k", "1", "--index", built["artifact"], "--json")
     by_path = _run(tmp_path, "kb", "search", "zip merge", "-k", "1", "--index", built["path"], "--json")
@@ -56,6 +57,8 @@ def test_text_output(tmp_path: Path) -> None:
     assert "nothing to do" in out.output
     out = runner.invoke(cli, ["build-kb", "--print-config", "--json"])
     assert json.loads(out.output)["embedder"] == "minilm"
+    out = runner.invoke(cli, ["build-kb", "--set", "embedder=minilm-dense", "--print-config", "--json"])
+    assert json.loads(out.output)["embedder"] == "minilm-dense"  # the plain-cosine baseline
 
 
 @pytest.mark.parametrize(

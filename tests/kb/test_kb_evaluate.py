@@ -116,6 +116,7 @@ def test_minilm_quality_does_not_regress(minilm: object) -> None:
     corpus = load_corpus(SHIPPED_KB)
     queries = load_queries(SHIPPED_KB / "eval" / "queries.jsonl", corpus)
     report = evaluate(KnowledgeBase.from_corpus(corpus, minilm), queries)
+    assert report.embedder == "minilm"  # the fused ranking (BM25 + cosine), docs/kb.md
     dev, test = report.metrics(split="dev"), report.metrics(split="test")
-    assert dev["hit@3"] >= 0.88 and dev["recall@3"] >= 0.48
-    assert test["hit@3"] >= 0.6 and test["recall@3"] >= 0.35
+    assert dev["hit@3"] >= 0.88 and dev["recall@3"] >= 0.54
+    assert test["hit@3"] >= 0.82 and test["recall@3"] >= 0.46

@@ -12,7 +12,7 @@
   observation into a condition (``hints.conditions.condition_from_obs``) and asks its Semantic Cache;
   the hint is held until the next period. The policy's observation is
   ``raw (+ 4 scenario + 9 object ASR entries) (+ 3 lambda)``, in that order, before frame stacking,
-  and ``info["hint_weights"]`` is the lambda in force. ``hcrmp-no-scm`` replaces every hint that was
+  and ``info["hint_weights"]`` is the lambda in force (hint methods only). ``hcrmp-no-scm`` replaces every hint that was
   not delivered in time by zero ASR vectors and equal weights.
 * **Rewards.** ``llm-reward`` replaces the scalar reward by ``lambda(hint) . components``;
   ``vlm-reward`` reports the condition key (``info["condition_key"]``) so the parent adds the
@@ -183,7 +183,6 @@ class HintEnv(gym.Wrapper):
             reward = float(sum(w * rewards[c] for w, c in zip(self._weights, COMPONENTS, strict=True)))
         if not (terminated or truncated) and self._t % self.spec_.hint_period == 0:
             self._refresh(obs)
-        info["density"] = self._density
         self._annotate(info, obs)
         return self._observe(obs), reward, terminated, truncated, info
 
@@ -213,8 +212,14 @@ class HintEnv(gym.Wrapper):
             parts.append(weights.astype(np.float32))
         self._features = np.concatenate(parts).astype(np.float32) if parts else np.zeros(0, np.float32)
 
+    @property
+    def hint_weights(self) -> np.ndarray:
+        """The lambda in force (equal weights for methods without hints)."""
+        return self._weights.copy()
+
     def _annotate(self, info: dict[str, Any], obs: np.ndarray) -> None:
-        info["hint_weights"] = self._weights.copy()
+        if self.method.needs_hints:  # only what the learner reads: infos cross the worker pipe every step
+            info["hint_weights"] = self._weights.copy()
         if self.method.reward == "semantic":
             info["condition_key"] = np.int64(self._condition(obs).key)
 
@@ -336,9 +341,22 @@ class SemanticReward(gym.vector.VectorWrapper):
 
 
 def make_worker_envs(fns: Sequence[Callable[[], gym.Env]], workers: int | None = None, semantic: str | None = None,
-                     ) -> gym.vector.VectorEnv:
-    """One spawned process per env (libsumo), at most ``workers`` simulating at once (SAME_STEP autoreset)."""
+                     in_process: bool = False) -> gym.vector.VectorEnv:
+    """One spawned process per env (libsumo), at most ``workers`` simulating at once (SAME_STEP autoreset).
+
+    ``in_process`` (one env only) keeps the env in the calling process, which must itself be a spawned
+    worker (a one-env run moves the learner there, ``rl.stage``): libsumo never runs in the parent.
+    """
     n = len(fns)
+    if in_process:
+        import multiprocessing
+
+        if n != 1 or multiprocessing.parent_process() is None:
+            raise ConfigError("in_process envs: only one env, and only inside a spawned worker process")
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+        sync: gym.vector.VectorEnv = SyncVectorEnv(list(fns), autoreset_mode=AutoresetMode.SAME_STEP)
+        return SemanticReward(sync, semantic) if semantic is not None else sync
     workers = n if workers is None else int(workers)
     if workers < 1:
         raise ConfigError(f"--workers {workers}: need at least 1 worker process (libsumo never runs in the parent)")

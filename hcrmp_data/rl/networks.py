@@ -125,6 +125,22 @@ class ActorCritic(nn.Module):
         alpha, beta = nn.functional.softplus(raw).add(1.0).chunk(2, dim=-1)
         return Beta(alpha, beta, validate_args=False)
 
+    def act(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Collection's fast path, no grad: a clamped sample ``x`` and its log-density, ``([B, A], [B])``.
+
+        The same arithmetic as ``distribution(frames).sample().clamp(eps, 1 - eps)`` and ``log_prob``
+        (torch's Beta is a 2-component Dirichlet: same sampler call, same RNG draws, same formula),
+        without building the distribution objects on every env step; a test pins bitwise equality.
+        """
+        raw = self.actor_head(self.actor_trunk(frames))
+        alpha, beta = nn.functional.softplus(raw).add(1.0).chunk(2, dim=-1)
+        conc = torch.stack([alpha, beta], -1)
+        eps = self.cfg.beta_eps
+        x = torch._sample_dirichlet(conc).select(-1, 0).clamp(eps, 1.0 - eps)
+        value = torch.stack([x, 1.0 - x], -1)
+        logp = torch.xlogy(conc - 1.0, value).sum(-1) + torch.lgamma(conc.sum(-1)) - torch.lgamma(conc).sum(-1)
+        return x, logp.sum(-1)
+
     def values(self, frames: torch.Tensor) -> torch.Tensor:
         """Critic values ``[n_critics, B]``."""
         pairs = zip(self.critic_trunks, self.critic_heads, strict=True)

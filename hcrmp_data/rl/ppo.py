@@ -303,7 +303,6 @@ def train(
         parameters = list(model.parameters())
         optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
         fixed_weights = np.broadcast_to(config.weights(), (N, C))
-        eps = config.network.beta_eps
 
         curve: list[CurveRow] = []
         start_update, env_steps = 0, 0
@@ -357,9 +356,7 @@ def train(
                     check_weights(weights, "weight_fn")
                 with torch.no_grad():
                     frames = torch.from_numpy(window)
-                    dist = model.distribution(frames)
-                    x = dist.sample().clamp(eps, 1.0 - eps)
-                    logp = model.log_prob(dist, x)
+                    x, logp = model.act(frames)  # == distribution().sample().clamp(eps, 1 - eps), log_prob
                     values = model.values(frames)
                     action = model.to_env_action(x).numpy()
                 b_frames[t], b_x[t], b_logp[t], b_values[:, t], b_weights[t] = window, x, logp, values, weights

@@ -156,7 +156,7 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
         workers: env processes simulating at once (default: all envs); never changes the result.
         progress: called after every update with the curve row and the hint shares of that update.
     """
-    from hcrmp_data.rl.envs import EnvSpec, env_fns, make_worker_envs
+    from hcrmp_data.rl.envs import EnvSpec
     from hcrmp_data.store import Store
 
     spec, method, ppo, hints_artifact = train_spec(home, config, hints)
@@ -167,8 +167,6 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
     timings: dict[str, Any] = {}
 
     def fill(writer: Any) -> None:
-        from hcrmp_data.rl.ppo import train
-
         run_dir = writer.dir / "run"  # per-update checkpoints and lookups; removed before the manifest
         run_dir.mkdir(parents=True, exist_ok=True)
         last = run_dir / "last"
@@ -184,29 +182,87 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
                              hints=str(hints_artifact.path) if hints_artifact is not None else None,
                              home=home_str, cache=scm, max_agents=config.max_agents)
                      for i in range(ppo.n_envs)]
-            holder: dict[str, Any] = {}
+            semantic = config.semantic_embedder if method.reward == "semantic" else None
 
-            def make_envs(fns: Sequence[Any]) -> Any:
-                holder["envs"] = make_worker_envs(fns, workers,
-                                                  config.semantic_embedder if method.reward == "semantic" else None)
-                return holder["envs"]
-
-            def on_update(row: CurveRow) -> None:
-                shares = _drain(holder["envs"], run_dir, row.update) if method.needs_hints else {}
+            def report(row: CurveRow, shares: dict[str, float]) -> None:
                 timings.setdefault("steps_per_s", []).append(row.steps_per_s)
                 if progress is not None:
                     progress(row, shares)
 
-            weight_fn = _hint_weights if method.weights == "hint" else None
             t0 = time.perf_counter()
-            train(ppo, env_fns(specs), weight_fn=weight_fn, checkpoint_dir=run_dir, resume=start_update > 0,
-                  on_update=on_update, make_envs=make_envs)
+            args = (ppo, specs, method.name, semantic, workers, run_dir, start_update > 0)
+            if ppo.n_envs == 1:  # the learner moves into the env's worker: no per-step IPC
+                _train_in_child(args, report)
+            else:
+                _run_training(*args, in_process=False, report=report)
             timings["wall_s"] = time.perf_counter() - t0
             _write_policy(last, writer.dir / "policy", method, config)
         _finish(writer, run_dir, method, config, ppo, hints_artifact, timings)
 
     artifact, created = store.build(spec, fill)
     return StageResult(artifact, created, dict(artifact.summary))
+
+
+def _run_training(ppo: PPOConfig, specs: Sequence[Any], method_name: str, semantic: str | None,
+                  workers: int | None, run_dir: Path, resume: bool, *, in_process: bool,
+                  report: Callable[[CurveRow, dict[str, float]], None]) -> None:
+    """``ppo.train`` over the specs' envs; after each update the lookups are drained into ``run_dir``."""
+    from hcrmp_data.rl.envs import env_fns, make_worker_envs
+    from hcrmp_data.rl.ppo import train
+
+    method = get_method(method_name)
+    holder: dict[str, Any] = {}
+
+    def make_envs(fns: Sequence[Any]) -> Any:
+        holder["envs"] = make_worker_envs(fns, workers, semantic, in_process=in_process)
+        return holder["envs"]
+
+    def on_update(row: CurveRow) -> None:
+        report(row, _drain(holder["envs"], run_dir, row.update) if method.needs_hints else {})
+
+    train(ppo, env_fns(specs), weight_fn=_hint_weights if method.weights == "hint" else None,
+          checkpoint_dir=run_dir, resume=resume, on_update=on_update, make_envs=make_envs)
+
+
+def _child_main(args: tuple[Any, ...], queue: Any) -> None:
+    """The spawned learner process of a one-env run: the env lives here, libsumo never in the parent."""
+    try:
+        _run_training(*args, in_process=True, report=lambda row, shares: queue.put(("update", row, shares)))
+        queue.put(("done", None, None))
+    except BaseException as exc:  # noqa: BLE001  (every failure goes back to the parent, which re-raises it)
+        try:
+            queue.put(("error", exc, None))
+        except Exception:  # noqa: BLE001  (an unpicklable exception: send its text)
+            queue.put(("error", HcrmpError(f"training failed: {type(exc).__name__}: {exc}"), None))
+
+
+def _train_in_child(args: tuple[Any, ...], report: Callable[[CurveRow, dict[str, float]], None]) -> None:
+    """Run ``_run_training`` in one spawned process (same bytes as async envs: tests/rl sync-vs-async)."""
+    import queue as queue_mod
+
+    ctx = get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=_child_main, args=(args, q), daemon=True)
+    proc.start()
+    kind = ""
+    try:
+        while True:
+            try:
+                kind, payload, shares = q.get(timeout=1.0)
+            except queue_mod.Empty:
+                if not proc.is_alive():
+                    raise HcrmpError(f"the training process died (exit code {proc.exitcode})") from None
+                continue
+            if kind == "update":
+                report(payload, shares)
+            elif kind == "error":
+                raise payload
+            else:
+                break
+    finally:
+        if proc.is_alive() and kind != "done":
+            proc.terminate()
+        proc.join()
 
 
 def _check_workers(workers: int | None, n_envs: int) -> None:
@@ -590,7 +646,7 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
                     action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
                 action = np.clip(action, -1.0, 1.0).astype(np.float32)
                 ego = env.unwrapped.ego
-                weights = info["hint_weights"]
+                weights = env.hint_weights
                 before = {"time": 0.1 * t, "ego_x": ego.x, "ego_y": ego.y, "ego_heading": ego.heading,
                           "ego_speed": ego.speed, "ego_accel": ego.accel, "ego_yaw_rate": ego.yaw_rate,
                           "ego_steer": ego.steer, "obs": np.asarray(obs[:raw], np.float32).tolist()}

@@ -97,7 +97,8 @@ def test_observation_layout(method: str, extra: int) -> None:
     env, _ = wrapped(method)
     obs, info = env.reset(seed=1)
     assert obs.shape == (RAW + extra,) == env.observation_space.shape
-    assert np.isclose(info["hint_weights"].sum(), 1.0)
+    assert np.isclose(env.hint_weights.sum(), 1.0)
+    assert ("hint_weights" in info) == get_method(method).needs_hints
 
 
 def test_hint_held_over_the_period_and_appended_before_stacking() -> None:
@@ -219,3 +220,20 @@ def test_config_errors_name_the_field() -> None:
         resolve_ppo(TrainConfig(ppo={"vector_env": "sync"}), get_method("ppo"))
     with pytest.raises(ConfigError, match="bogus"):
         from_dict(TrainConfig, {"bogus": 1})
+
+
+def test_fast_collection_path_is_bitwise_the_distribution_path() -> None:
+    import torch
+
+    from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
+
+    model = ActorCritic(7, torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 2.0]), 2, NetworkConfig(frames=3, gru_size=8))
+    frames = torch.randn(64, 3, 7)
+    with torch.no_grad():
+        torch.manual_seed(0)
+        dist = model.distribution(frames)
+        x = dist.sample().clamp(1e-6, 1 - 1e-6)
+        logp = model.log_prob(dist, x)
+        torch.manual_seed(0)
+        x2, logp2 = model.act(frames)
+    assert torch.equal(x, x2) and torch.equal(logp, logp2)

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 HINTS_KIND = "hints"
 FORMAT_VERSION = 1  # the hints table of hints/schemas.py
-IMPL_VERSION = 1  # bump when this stage writes other rows for the same config and inputs
+IMPL_VERSION = 2  # bump when this stage writes other rows for the same config and inputs (2: exact CSA projection)
 COMMAND = "hcrmp-data gen-hints"
 DEFAULT_WINDOW_MS = 1000.0  # the SCM delivery window, for the summary's late share
 

@@ -80,3 +80,19 @@ def test_anchoring_projects_into_the_retrieved_priors() -> None:
     inside = {"safety": 0.6, "efficiency": 0.2, "comfort": 0.2}
     assert anchor(inside, priors) == pytest.approx(inside)
     assert anchor(raw, []) == raw
+
+
+def test_exact_projection_matches_the_bisection() -> None:
+    from hcrmp_data.hints.anchoring import project
+
+    g = np.random.default_rng(0)
+    for _ in range(500):
+        lo = g.uniform(0, 0.3, 3)
+        hi = np.minimum(1.0, lo + g.uniform(0.1, 1.0, 3))
+        if hi.sum() < 1.0:
+            hi = np.minimum(1.0, hi + (1.0 - hi.sum()))
+        prior = WeightPrior(lo=tuple(lo), hi=tuple(hi))
+        raw = dict(zip(("safety", "efficiency", "comfort"), g.dirichlet([1, 1, 1]), strict=True))
+        fast, slow = project(prior, raw), prior.project(raw)
+        assert fast == pytest.approx(slow, abs=1e-9)
+        assert abs(sum(fast.values()) - 1.0) < 1e-12

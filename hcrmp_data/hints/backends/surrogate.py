@@ -79,16 +79,26 @@ class SurrogateBackend:
         self.model = MODEL
 
     def complete(self, requests: Sequence[Request]) -> list[Reply]:
-        return [self.answer(r) for r in requests]
+        rules: dict[str, dict[str, float]] = {}  # the K samples of a condition share its rule weights
+        out = []
+        for r in requests:
+            if r.prompt_hash not in rules:
+                rules[r.prompt_hash] = rule_weights(r.condition, r.priors)
+            out.append(self.answer(r, rules[r.prompt_hash]))
+        return out
 
-    def answer(self, request: Request) -> Reply:
-        """One reply: JSON text, the drawn latency, and whether (and how) it hallucinated."""
+    def answer(self, request: Request, base: dict[str, float] | None = None) -> Reply:
+        """One reply: JSON text, the drawn latency, and whether (and how) it hallucinated.
+
+        ``base``: the condition's rule weights when the caller already has them (same value).
+        """
         cfg = self.config
         g = rng(self.seed, "surrogate", request.prompt_hash, request.sample)
         cond = request.condition
         scenario = SCENARIO_LABELS[cond["scenario"]]
         agents = rule_agents(cond)
-        base = rule_weights(cond, request.priors)
+        if base is None:
+            base = rule_weights(cond, request.priors)
         w = np.array([base[a] for a in ATTRIBUTES])
         if self.temperature > 0:
             w = g.dirichlet(np.maximum(w, 1e-3) * 40.0 / self.temperature)

@@ -3,8 +3,9 @@
     HF_HUB_OFFLINE=1 python benchmarks/bench_kb.py [--embedder minilm] [--repeats 5] [--json]
 
 Builds the shipped corpus into a temporary home, then times ``KnowledgeBase.search_batch`` end to end
-(embedding + FAISS + assembling results) and, separately, the FAISS search alone against a NumPy
-brute-force baseline measured in the same run. Torch and FAISS run on one thread, as in the library.
+(embedding + FAISS or the fused ranking + assembling results) and, separately, the FAISS search alone
+against a NumPy brute-force baseline measured in the same run, and for a fused KB (``minilm``) the
+fused ranking stage alone (cosine + BM25 + z-scores + sort). Torch and FAISS run on one thread.
 """
 
 from __future__ import annotations
@@ -72,9 +73,15 @@ def run(embedder: str, repeats: int) -> dict:
         docs = kb.index.reconstruct_n(0, kb.index.ntotal)
         faiss_s = _best(lambda: search(kb.index, vectors, 3), repeats)
         numpy_s = _best(lambda: np.argsort(-(vectors @ docs.T), axis=1, kind="stable")[:, :3], repeats)
+        fused_s = None
+        if not kb.ranking.dense:
+            texts = [normalise_query(q) for q in _queries(512)]
+            ranker = kb._fused()
+            fused_s = _best(lambda: ranker.rank(vectors, texts, 3), repeats)
 
     return {
         "embedder": embedder,
+        "ranking": kb.ranking.to_config()["name"],
         "passages": len(kb.passages),
         "dim": int(kb.index.d),
         "build_s": round(build_s, 3),
@@ -87,13 +94,14 @@ def run(embedder: str, repeats: int) -> dict:
             "faiss_queries_per_s": round(512 / faiss_s, 1),
             "numpy_bruteforce_queries_per_s": round(512 / numpy_s, 1),
             "faiss_vs_numpy": round(numpy_s / faiss_s, 2),
+            "fused_rank_queries_per_s": round(512 / fused_s, 1) if fused_s else None,
         },
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--embedder", action="append", choices=["minilm", "hash", "hybrid"])
+    parser.add_argument("--embedder", action="append", choices=["minilm", "minilm-dense", "hash", "hybrid"])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -102,7 +110,7 @@ def main() -> None:
         print(json.dumps(reports, indent=2))
         return
     for r in reports:
-        print(f"{r['embedder']}: {r['passages']} passages, dim {r['dim']}, build {r['build_s']} s")
+        print(f"{r['embedder']} ({r['ranking']}): {r['passages']} passages, dim {r['dim']}, build {r['build_s']} s")
         for size, v in r["batch"].items():
             print(f"  batch {size:>4}: {v['queries_per_s']:>9.1f} queries/s (embed + search + results)")
         lat = r["single_latency_ms"]
@@ -112,6 +120,8 @@ def main() -> None:
             f"  FAISS search only (512 queries): {s['faiss_queries_per_s']:.0f} q/s; NumPy brute force "
             f"{s['numpy_bruteforce_queries_per_s']:.0f} q/s (FAISS x{s['faiss_vs_numpy']})"
         )
+        if s["fused_rank_queries_per_s"]:
+            print(f"  fused ranking only (512 queries): {s['fused_rank_queries_per_s']:.0f} q/s")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 Corpus (``kb/passages/*.jsonl``) -> validated passages with critic-weight priors -> embeddings ->
 an exact FAISS inner-product index in a KB artifact -> ``KnowledgeBase.search_batch`` for the hint
-pipeline. Nothing heavy is imported here: faiss, torch and sentence-transformers load on first use.
+pipeline (a ``minilm`` KB ranks by cosine fused with BM25, ``hcrmp_data.kb.ranking``). Nothing heavy
+is imported here: faiss, torch and sentence-transformers load on first use.
 """
 
 from __future__ import annotations
@@ -10,13 +11,18 @@ from __future__ import annotations
 from hcrmp_data.kb.build import BuildResult, KbBuildConfig, build_kb
 from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, Passage, load_corpus
 from hcrmp_data.kb.embedders import EMBEDDERS, Embedder, EmbedderError, EmbedderOptions, make_embedder
+from hcrmp_data.kb.lexical import Bm25
 from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.ranking import DENSE, FUSED, RankingConfig, ranking_for
 from hcrmp_data.kb.retrieval import Hit, KbError, KnowledgeBase, Retrieval, open_kb
 
 __all__ = [
     "ATTRIBUTES",
+    "DENSE",
     "EMBEDDERS",
+    "FUSED",
     "SCENARIOS",
+    "Bm25",
     "BuildResult",
     "Corpus",
     "CorpusError",
@@ -28,6 +34,7 @@ __all__ = [
     "KbError",
     "KnowledgeBase",
     "Passage",
+    "RankingConfig",
     "Retrieval",
     "WeightPrior",
     "build_kb",
@@ -35,4 +42,5 @@ __all__ = [
     "load_corpus",
     "make_embedder",
     "open_kb",
+    "ranking_for",
 ]

@@ -17,17 +17,13 @@ from hcrmp_data.config import from_dict, load_toml
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.kb.build import KbBuildConfig
+from hcrmp_data.rl.config import EvalConfig, TrainConfig
 from hcrmp_data.rollout.config import DENSITIES, POLICIES, SCENARIOS, RolloutConfig
 
 PROFILES_DIR = "pipelines"  # next to the project's kb/ folder
 # Every stage the runner knows, in the order it runs them.
-STAGES: tuple[str, ...] = ("build-kb", "rollout", "gen-hints", "report")
-# Stages of the issue's chain that this build cannot run yet, with what they wait for.
-PENDING_STAGES: dict[str, str] = {
-    "train": "the train stage (issue 6, hcrmp_data.rl) has not landed in this build",
-    "eval": "the eval stage (issue 6, hcrmp_data.rl) has not landed in this build",
-}
-NEEDS: dict[str, tuple[str, ...]] = {"gen-hints": ("rollout",), "report": ()}
+STAGES: tuple[str, ...] = ("build-kb", "rollout", "gen-hints", "train", "eval", "report")
+NEEDS: dict[str, tuple[str, ...]] = {"gen-hints": ("rollout",), "eval": ("train",)}
 
 
 @dataclass(frozen=True)
@@ -43,8 +39,6 @@ class PipelineSection:
         if not self.name:
             raise ConfigError("pipeline.name: give the profile a name")
         for stage in self.stages:
-            if stage in PENDING_STAGES:
-                raise ConfigError(f"pipeline.stages: {stage!r} cannot run yet: {PENDING_STAGES[stage]}")
             if stage not in STAGES:
                 raise ConfigError(f"pipeline.stages: unknown stage {stage!r}; stages are {', '.join(STAGES)}")
         if list(self.stages) != [s for s in STAGES if s in self.stages]:
@@ -88,6 +82,59 @@ class RolloutCells:
 
 
 @dataclass(frozen=True)
+class TrainCells:
+    """The ``[train]`` table: one checkpoint per (method, scenario, density, seed)."""
+
+    methods: tuple[str, ...] = ("ppo", "hcrmp")  # --method values (rl.methods.METHODS)
+    scenarios: tuple[str, ...] = ("trilemma",)  # training conditions (each needs a rollout cell for its hints)
+    densities: tuple[str, ...] = ("medium",)  # training densities
+    seeds: tuple[int, ...] = (0,)  # training seeds (the eval bootstrap's unit)
+    steps: int = 4096  # env steps per run, over all envs
+    hint_period: int = 10  # control steps between hints
+    max_agents: int = 10  # observation slots
+    semantic_embedder: str = "minilm"  # vlm-reward's text encoder (hash: fast, for toy profiles)
+    ppo: dict[str, Any] = field(default_factory=dict)  # overrides of rl.config.DEFAULT_PPO (n_envs, network, ...)
+    scm: dict[str, Any] = field(default_factory=dict)  # overrides of the Semantic Cache's CacheConfig
+    workers: int | None = None  # env processes at once (default: one per env); never changes the result
+
+    def __post_init__(self) -> None:
+        for name in ("methods", "scenarios", "densities", "seeds"):
+            values = getattr(self, name)
+            if not values:
+                raise ConfigError(f"train.{name}: list at least one")
+            if len(set(values)) != len(values):
+                raise ConfigError(f"train.{name}: each at most once")
+        self.runs()  # TrainConfig validates methods, cells, budgets and ppo keys
+
+    def runs(self) -> list[TrainConfig]:
+        return [TrainConfig(method=m, scenario=sc, density=d, steps=self.steps, seed=seed,
+                            hint_period=self.hint_period, max_agents=self.max_agents, ppo=dict(self.ppo),
+                            scm=dict(self.scm), semantic_embedder=self.semantic_embedder)
+                for sc in self.scenarios for d in self.densities for m in self.methods for seed in self.seeds]
+
+    def cells(self) -> list[tuple[str, str]]:
+        return [(sc, d) for sc in self.scenarios for d in self.densities]
+
+
+@dataclass(frozen=True)
+class EvalCells:
+    """The ``[eval]`` table: one eval artifact per training cell, every method's checkpoints in it."""
+
+    episodes: int = 20  # episodes per checkpoint on the fixed evaluation seeds
+    bootstrap: int = 2000  # bootstrap resamples of the confidence intervals
+    confidence: float = 0.95  # CI level
+    workers: int = 2  # worker processes (one SUMO each); never changes the result
+
+    def __post_init__(self) -> None:
+        self.config()
+        if self.workers < 1:
+            raise ConfigError(f"eval.workers: must be >= 1, got {self.workers}")
+
+    def config(self) -> EvalConfig:
+        return EvalConfig(episodes=self.episodes, bootstrap=self.bootstrap, confidence=self.confidence)
+
+
+@dataclass(frozen=True)
 class ReportConfig:
     """The ``[report]`` table: what the Markdown report draws besides its tables."""
 
@@ -112,11 +159,43 @@ class Profile:
     kb: KbBuildConfig = field(default_factory=KbBuildConfig)  # [kb]: build-kb
     rollout: RolloutCells = field(default_factory=RolloutCells)  # [rollout]: one rollout per cell
     hints: HintsConfig = field(default_factory=HintsConfig)  # [hints]: gen-hints over every rollout
+    train: TrainCells = field(default_factory=TrainCells)  # [train]
+    eval: EvalCells = field(default_factory=EvalCells)  # [eval]
     report: ReportConfig = field(default_factory=ReportConfig)  # [report]
+
+    def __post_init__(self) -> None:
+        stages = self.pipeline.stages
+        if "train" not in stages:
+            return
+        from hcrmp_data.rl.methods import get_method
+
+        hinted = [m for m in self.train.methods if get_method(m).needs_hints]
+        if hinted and "gen-hints" not in stages:
+            raise ConfigError(f"pipeline.stages: train.methods {hinted[0]!r} reads hints; add 'gen-hints'")
+        if hinted:
+            rolled = {(c.scenario, c.density) for c in self.rollout.cells()}
+            for cell in self.train.cells():
+                if cell not in rolled:
+                    raise ConfigError(f"train: cell {cell[0]}/{cell[1]} is not a rollout cell, so the hints hold "
+                                      "none of its conditions; add it to rollout.scenarios/densities")
 
     @property
     def name(self) -> str:
         return self.pipeline.name
+
+    def hint_variants(self) -> list[tuple[str, HintsConfig]]:
+        """(stage name, config) of the hints artifacts the train methods need: the profile's, and the other
+        retrieval setting when a method asks for it (hcrmp-no-csa needs hints without retrieval)."""
+        from hcrmp_data.rl.methods import get_method
+
+        out = [("gen-hints", self.hints)]
+        if "train" in self.pipeline.stages:
+            wanted = {get_method(m).retrieval for m in self.train.methods if get_method(m).needs_hints}
+            other = not self.hints.retrieval
+            if other in wanted:
+                name = "gen-hints/retrieval" if other else "gen-hints/no-retrieval"
+                out.append((name, dataclasses.replace(self.hints, retrieval=other)))
+        return out
 
 
 def project_root() -> Path:

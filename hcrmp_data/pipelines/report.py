@@ -1,9 +1,11 @@
 """The report stage: a Markdown report whose every number is read from the pipeline's artifacts.
 
-It writes a ``report`` artifact (inputs: the KB, every rollout, the hints) holding ``report.md``,
-``tables.json`` (the same numbers, machine-readable) and ``figures/*.png`` (bird's-eye renders of
-rollout episodes, the hint weight distributions). Tables that need stages this build cannot run yet
-(the paper's Tables 1-3 need train and eval) are named as pending, never filled with other numbers.
+It writes a ``report`` artifact (inputs: the KB, every rollout, the hints, checkpoints and evals)
+holding ``report.md``, ``tables.json`` (the same numbers, machine-readable) and ``figures/*.png``:
+the paper's Table 1 (SR/CR by method x condition x density), Table 2 (the seven metrics in the
+safety-critical conditions), Table 3 (the ablation), learning curves and evaluation return
+distributions (the paper's Figure 4), the Semantic Cache's outcome shares, hint coverage, and
+bird's-eye renders. A table whose stage did not run is left out and said so, never filled otherwise.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hcrmp_data.pipelines.config import PENDING_STAGES, Profile
+from hcrmp_data.pipelines.config import Profile
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
@@ -26,6 +28,9 @@ REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
 WEIGHTS = ("safety", "efficiency", "comfort")
+SAFETY_CRITICAL = ("trilemma", "occluded_pedestrian")  # the paper's Table 2 conditions
+ABLATION = ("hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm")  # Table 3 rows (ours: + no-scm)
+SCM_OUTCOMES = ("delivered", "late->fallback", "invalid->fallback", "miss->fallback", "bank_empty->default")
 
 
 def _finite(value: Any) -> Any:
@@ -151,18 +156,151 @@ def _weights_png(hints: Artifact, path: Path, dpi: int) -> None:
     plt.close(fig)
 
 
-def _markdown(profile: Profile, kb: Artifact | None, rollout_table: list[dict[str, Any]], hints: Artifact | None,
-              hint_table: list[dict[str, Any]], overall: dict[str, Any], figures: list[tuple[str, str]]) -> str:
+def eval_rows(evals: Sequence[Artifact]) -> list[dict[str, Any]]:
+    """Every eval artifact's metrics rows (one per method), with the artifact id."""
+    rows = []
+    for artifact in evals:
+        for row in artifact.table("metrics").to_pylist():
+            rows.append({**row, "artifact": artifact.id})
+    return rows
+
+
+def scm_rows(checkpoints: Sequence[Artifact]) -> list[dict[str, Any]]:
+    """Semantic Cache outcome shares of each hint-reading checkpoint's training lookups."""
+    rows = []
+    for artifact in checkpoints:
+        if "lookups" not in artifact.tables:
+            continue
+        outcomes = artifact.table("lookups", columns=["outcome"]).column(0).to_pylist()
+        n = len(outcomes)
+        rows.append({"artifact": artifact.id, "method": artifact.config["method"],
+                     "scenario": artifact.config["scenario"], "density": artifact.config["density"],
+                     "seed": artifact.config["seed"], "lookups": n,
+                     **{o: (outcomes.count(o) / n if n else float("nan")) for o in SCM_OUTCOMES}})
+    return rows
+
+
+def _curves_png(checkpoints: Sequence[Artifact], path: Path, dpi: int) -> None:
+    """Mean episode return per update against env steps, one line per checkpoint, one panel per cell."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = sorted({(a.config["scenario"], a.config["density"]) for a in checkpoints})
+    fig, axes = plt.subplots(1, len(cells), figsize=(5.5 * len(cells), 3.6), constrained_layout=True, squeeze=False)
+    methods = sorted({a.config["method"] for a in checkpoints})
+    colors = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
+    for ax, (scenario, density) in zip(axes[0], cells, strict=True):
+        for artifact in checkpoints:
+            if (artifact.config["scenario"], artifact.config["density"]) != (scenario, density):
+                continue
+            curve = artifact.table("curve", columns=["env_steps", "mean_return"]).to_pylist()
+            xs = [r["env_steps"] for r in curve if r["mean_return"] is not None and math.isfinite(r["mean_return"])]
+            ys = [r["mean_return"] for r in curve if r["mean_return"] is not None and math.isfinite(r["mean_return"])]
+            ax.plot(xs, ys, marker="o", markersize=2, color=colors[artifact.config["method"]],
+                    label=f"{artifact.config['method']} s{artifact.config['seed']}")
+        ax.set_title(f"{scenario}, {density}", fontsize=9)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("mean episode return")
+        ax.legend(fontsize=6, ncol=2)
+    fig.savefig(path, dpi=dpi, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def _returns_png(evals: Sequence[Artifact], path: Path, dpi: int) -> None:
+    """Distribution of evaluation episode returns per method (the paper's Figure 4), one panel per eval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(evals), figsize=(5.5 * len(evals), 3.6), constrained_layout=True, squeeze=False)
+    for ax, artifact in zip(axes[0], evals, strict=True):
+        episodes = artifact.table("episodes", columns=["method", "return"]).to_pylist()
+        methods = sorted({e["method"] for e in episodes})
+        data = [[e["return"] for e in episodes if e["method"] == m] for m in methods]
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(methods) + 1), methods, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel("episode return")
+        ax.set_title(f"{artifact.config['scenario']}, {artifact.config['density']} ({artifact.id})", fontsize=8)
+    fig.savefig(path, dpi=dpi, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def _ci(row: dict[str, Any], m: str) -> str:
+    return f"{_fmt(row[m], 1)} [{_fmt(row[m + '_lo'], 1)}, {_fmt(row[m + '_hi'], 1)}]"
+
+
+def _method_label(row: dict[str, Any]) -> str:
+    return f"{row['method']}" + (f" ({row['paper_row']})" if row.get("paper_row") else "")
+
+
+def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profile: Profile) -> list[str]:
+    out: list[str] = []
+    cells = sorted({(r["scenario"], r["density"]) for r in rows})
+    methods = sorted({r["method"] for r in rows})
+    by = {(r["method"], r["scenario"], r["density"]): r for r in rows}
+    level = f"{profile.eval.confidence * 100:.0f}%"
+    names = ", ".join(f"`{a}`" for a in sorted({r["artifact"] for r in rows}))
+    out += ["## Table 1: success and collision rates by method, condition and density", "",
+            "SR / CR in % of evaluation episodes (fixed seeds, the same for every method), mean over training seeds "
+            f"and episodes; eval artifacts: {names}.", ""]
+    label = {r["method"]: _method_label(r) for r in rows}
+    out += _md_table(["method (paper row)", *(f"{sc}, {d}: SR / CR" for sc, d in cells)], [
+        (label[m],
+         *((f"{_fmt(by[(m, sc, d)]['SR'], 1)} / {_fmt(by[(m, sc, d)]['CR'], 1)}" if (m, sc, d) in by else "-")
+           for sc, d in cells)) for m in methods])
+    out += [""]
+    critical = [c for c in cells if c[0] in SAFETY_CRITICAL]
+    if critical:
+        out += ["## Table 2: the seven metrics in the safety-critical conditions", "",
+                f"Mean [{level} CI] (bootstrap over training seeds, then episodes). SR, CR in %; AS m/s, TD m, TS s, "
+                "SV m/s, AV m/s^2.", ""]
+        for sc, d in critical:
+            cell_rows = [by[(m, sc, d)] for m in methods if (m, sc, d) in by]
+            out += [f"**{sc}, {d} density** (`{cell_rows[0]['artifact']}`; {cell_rows[0]['seeds']} seed(s) x "
+                    f"{cell_rows[0]['episodes']} episodes)", ""]
+            out += _md_table(["method (paper row)", *METRICS], [(_method_label(r), *(_ci(r, m) for m in METRICS))
+                                                                for r in cell_rows])
+            out += [""]
+    else:
+        out += ["## Table 2: not filled", "", f"No evaluated cell is safety-critical ({', '.join(SAFETY_CRITICAL)}).",
+                ""]
+    ablation = [m for m in ABLATION if m in methods]
+    if len(ablation) > 1:
+        out += ["## Table 3: ablation", "", "SR / CR in %, AS in m/s, per evaluated cell.", ""]
+        out += _md_table(["method (paper row)", *(f"{sc}, {d}: SR / CR / AS" for sc, d in cells)], [
+            (label[m],
+             *((f"{_fmt(by[(m, sc, d)]['SR'], 1)} / {_fmt(by[(m, sc, d)]['CR'], 1)} / "
+                f"{_fmt(by[(m, sc, d)]['AS'], 2)}" if (m, sc, d) in by else "-") for sc, d in cells))
+            for m in ablation])
+        out += [""]
+    else:
+        out += ["## Table 3: not filled", "", f"The profile trains fewer than two of {', '.join(ABLATION)}.", ""]
+    if scm:
+        out += ["## Semantic Cache outcomes during training", "",
+                "Share of each hint-reading run's lookups by outcome (from its checkpoint's lookups table).", ""]
+        out += _md_table(["method", "cell", "seed", "lookups", *SCM_OUTCOMES, "checkpoint"], [
+            (r["method"], f"{r['scenario']} / {r['density']}", r["seed"], r["lookups"],
+             *(_fmt(100 * r[o], 1) for o in SCM_OUTCOMES), f"`{r['artifact']}`") for r in scm])
+        out += [""]
+    return out
+
+
+def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rollout_table: list[dict[str, Any]],
+              hints: Artifact | None, hint_table: list[dict[str, Any]], overall: dict[str, Any],
+              evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]]) -> str:
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
     out += ["Every number below is read from the artifacts named next to it; `hcrmp-data show ID` prints any of "
             "them, `hcrmp-data verify` rechecks their hashes.", ""]
     out += ["## Artifacts", ""]
-    arts = ([("build-kb", kb)] if kb else []) + [(f"rollout/{r['scenario']}/{r['density']}", r["artifact"])
-                                                 for r in rollout_table] + ([("gen-hints", hints)] if hints else [])
-    out += _md_table(["stage", "artifact"], [(s, f"`{a if isinstance(a, str) else a.id}`") for s, a in arts])
+    out += _md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in stages.items()])
     out += [""]
+    if evaluated:
+        out += _eval_markdown(evaluated, scm, profile)
     if kb is not None:
         s = kb.summary
         out += ["## Knowledge base", "", f"`{kb.id}`: {kb.table('passages').num_rows} passages, embedder "
@@ -202,32 +340,47 @@ def _markdown(profile: Profile, kb: Artifact | None, rollout_table: list[dict[st
         out += ["## Figures", ""]
         out += [f"![{caption}]({rel})\n\n*{caption}*\n" for rel, caption in figures]
     out += ["## Not in this report yet", ""]
-    out += [f"- Paper Tables 1-3 (SR/CR by method x condition x density, the seven metrics, the ablation), "
-            f"learning curves and reward distributions (Figure 4), the hallucination sweep: they need the "
-            f"train and eval stages; {PENDING_STAGES['train']}.", ""]
+    if not evaluated:
+        out += ["- Tables 1-3, learning curves and return distributions: this profile runs no train/eval stages."]
+    out += ["- The paper's published numbers side by side: they are not in this repository yet (each row names "
+            "the paper row it reproduces).",
+            "- The hallucination sweep (surrogate hallucination rate 0 to 0.6) and the gen-hints top-up from a run's "
+            "misses: not stages of this runner yet.", ""]
     return "\n".join(out)
 
 
-def build_report(home: str | Path, profile: Profile, kb: str | None, rollouts: Sequence[str],
-                 hints: str | None) -> tuple[Artifact, bool]:
-    """Write (or find) the report artifact of these inputs."""
+def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> tuple[Artifact, bool]:
+    """Write (or find) the report artifact of a run's stage artifacts (``{stage: id}`` in run order)."""
     from hcrmp_data.export.render import render_episode
     from hcrmp_data.store import ArtifactSpec, Store
 
     store = Store(home)
-    kb_art = store.open(kb) if kb else None
-    rollout_arts = [store.open(r) for r in rollouts]
-    hints_art = store.open(hints) if hints else None
-    inputs = tuple(a.id for a in ([kb_art] if kb_art else []) + rollout_arts + ([hints_art] if hints_art else []))
+    arts = {stage: store.open(aid) for stage, aid in stages.items()}
+    kb_art = arts.get("build-kb")
+    rollout_arts = [a for s, a in arts.items() if s.startswith("rollout/")]
+    hint_arts = [a for s, a in arts.items() if s.startswith("gen-hints")]
+    hints_art = hint_arts[0] if hint_arts else None
+    checkpoint_arts = [a for s, a in arts.items() if s.startswith("train/")]
+    eval_arts = [a for s, a in arts.items() if s.startswith("eval/")]
     config = {"profile": profile.name, "description": profile.pipeline.description,
-              "report": dataclasses.asdict(profile.report)}
+              "report": dataclasses.asdict(profile.report), "stages": list(stages)}
     spec = ArtifactSpec(kind=REPORT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION, config=config,
-                        inputs=inputs, determinism="platform")
+                        inputs=tuple(a.id for a in arts.values()), determinism="platform")
 
     def fill(writer: Any) -> None:
         rollout_table = rollout_rows(rollout_arts)
         hint_table, overall = hint_rows(rollout_arts, hints_art, profile.report.window_ms) if hints_art else ([], {})
+        evaluated = eval_rows(eval_arts)
+        scm = scm_rows(checkpoint_arts)
         figures: list[tuple[str, str]] = []
+        if checkpoint_arts:
+            _curves_png(checkpoint_arts, writer.path("figures/learning_curves.png"), profile.report.dpi)
+            figures.append(("figures/learning_curves.png", "learning curves: mean episode return per PPO update "
+                            "(from each checkpoint's curve table)"))
+        if eval_arts:
+            _returns_png(eval_arts, writer.path("figures/eval_returns.png"), profile.report.dpi)
+            figures.append(("figures/eval_returns.png", "evaluation episode returns by method (Figure 4's "
+                            "reward distributions)"))
         for art, row in zip(rollout_arts, rollout_table, strict=True):
             for episode in range(min(profile.report.renders, row["episodes"])):
                 rel = f"figures/{row['scenario']}-{row['density']}-ep{episode}.png"
@@ -238,11 +391,13 @@ def build_report(home: str | Path, profile: Profile, kb: str | None, rollouts: S
         if hints_art is not None:
             _weights_png(hints_art, writer.path("figures/hint_weights.png"), profile.report.dpi)
             figures.append(("figures/hint_weights.png", f"safety weights of {hints_art.id} by scenario class"))
-        text = _markdown(profile, kb_art, rollout_table, hints_art, hint_table, overall, figures)
+        text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
+                         figures)
         writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
-        writer.write_json(TABLES_FILE, _finite({"profile": profile.name, "rollouts": rollout_table,
-                                                "hints": hint_table, "hints_overall": overall}))
-        writer.set_summary({"profile": profile.name, "rollouts": len(rollout_arts), "figures": len(figures),
-                            "pending": sorted(PENDING_STAGES)})
+        writer.write_json(TABLES_FILE, _finite({"profile": profile.name, "stages": stages, "rollouts": rollout_table,
+                                                "hints": hint_table, "hints_overall": overall, "eval": evaluated,
+                                                "scm": scm}))
+        writer.set_summary({"profile": profile.name, "stages": len(stages), "figures": len(figures),
+                            "methods": sorted({r["method"] for r in evaluated})})
 
     return store.build(spec, fill)

@@ -72,14 +72,24 @@ class _Silent:
 
 
 def plan(profile: Profile) -> list[tuple[str, int | None]]:
-    """(stage name, items for a progress bar) in run order; the rollout stage is one entry per cell."""
+    """(stage name, items for a progress bar) in run order: one entry per artifact the profile builds."""
     out: list[tuple[str, int | None]] = []
     for stage in profile.pipeline.stages:
         if stage == "rollout":
             out.extend((f"rollout/{c.scenario}/{c.density}", c.episodes) for c in profile.rollout.cells())
+        elif stage == "gen-hints":
+            out.extend((name, None) for name, _ in profile.hint_variants())
+        elif stage == "train":
+            out.extend((_train_name(t), t.steps) for t in profile.train.runs())
+        elif stage == "eval":
+            out.extend((f"eval/{sc}/{d}", None) for sc, d in profile.train.cells())
         else:
             out.append((stage, None))
     return out
+
+
+def _train_name(config: Any) -> str:
+    return f"train/{config.method}/{config.scenario}/{config.density}/seed{config.seed}"
 
 
 def run_profile(home: str | Path, profile: Profile, progress: Progress | None = None) -> PipelineResult:
@@ -87,6 +97,8 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
     from hcrmp_data.hints.gen import gen_hints
     from hcrmp_data.kb.build import build_kb
     from hcrmp_data.pipelines.report import build_report
+    from hcrmp_data.rl.methods import get_method
+    from hcrmp_data.rl.stage import evaluate_checkpoints, train_checkpoint
     from hcrmp_data.rollout import build_rollout
 
     home = Path(home)
@@ -94,9 +106,12 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
     steps = plan(profile)
     result = PipelineResult(profile.name)
     cells = iter(profile.rollout.cells())
+    variants = dict(profile.hint_variants())
+    runs = {_train_name(t): t for t in profile.train.runs()}
     kb_id: str | None = None
-    rollouts: list[str] = []
-    hints_id: str | None = None
+    rollouts: list[str] = []  # in profile order
+    hints: dict[bool, str] = {}  # retrieval setting -> hints artifact id
+    checkpoints: dict[tuple[str, str], list[str]] = {}
     for index, (stage, items) in enumerate(steps, start=1):
         tick = progress.start(index, len(steps), stage, items)
         t0 = time.perf_counter()
@@ -108,15 +123,40 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
             rolled = build_rollout(home, next(cells), progress=tick)
             artifact, created = rolled.artifact, rolled.created
             rollouts.append(artifact.id)
-        elif stage == "gen-hints":
-            generated = gen_hints(home, profile.hints, conditions=rollouts, kb=kb_id, progress=tick)
+        elif stage.startswith("gen-hints"):
+            config = variants[stage]
+            generated = gen_hints(home, config, conditions=rollouts, kb=kb_id, progress=tick)
             artifact, created = generated.artifact, generated.created
-            hints_id = artifact.id
+            hints[config.retrieval] = artifact.id
+        elif stage.startswith("train/"):
+            train = runs[stage]
+            method = get_method(train.method)
+            ref = hints[method.retrieval is not False] if method.needs_hints else None
+            trained = train_checkpoint(home, train, ref, workers=profile.train.workers,
+                                       progress=_steps_tick(tick) if tick else None)
+            artifact, created = trained.artifact, trained.created
+            checkpoints.setdefault((train.scenario, train.density), []).append(artifact.id)
+        elif stage.startswith("eval/"):
+            _, scenario, density = stage.split("/")
+            evaluated = evaluate_checkpoints(home, checkpoints[(scenario, density)], profile.eval.config(),
+                                             workers=profile.eval.workers)
+            artifact, created = evaluated.artifact, evaluated.created
         elif stage == "report":
-            artifact, created = build_report(home, profile, kb=kb_id, rollouts=rollouts, hints=hints_id)
+            artifact, created = build_report(home, profile, result.artifacts)
         else:  # plan() only yields the stages above
             raise AssertionError(f"unplanned stage {stage}")
         run = StageRun(stage, artifact, created, time.perf_counter() - t0)
         result.runs.append(run)
         progress.done(run)
     return result
+
+
+def _steps_tick(tick: Callable[[int], None]) -> Callable[[Any, dict[str, float]], None]:
+    """train_checkpoint's per-update callback as a progress bar's ``update(n)`` in env steps."""
+    done = [0]
+
+    def on_update(row: Any, shares: dict[str, float]) -> None:
+        tick(int(row.env_steps) - done[0])
+        done[0] = int(row.env_steps)
+
+    return on_update

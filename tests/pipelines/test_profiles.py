@@ -42,7 +42,8 @@ def test_unknown_key_names_file_and_key(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("stages", "message"), [
-    ('["rollout", "train", "report"]', "cannot run yet"),
+    ('["rollout", "train", "report"]', "reads hints; add 'gen-hints'"),
+    ('["rollout", "eval"]', "'eval' needs 'train'"),
     ('["rollout", "shuffle"]', "unknown stage 'shuffle'"),
     ('["report", "rollout"]', "run order"),
     ('["gen-hints", "report"]', "needs 'rollout'"),
@@ -50,6 +51,23 @@ def test_unknown_key_names_file_and_key(tmp_path: Path) -> None:
 def test_bad_stage_lists(tmp_path: Path, stages: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         load_profile(_write(tmp_path, f'[pipeline]\nname = "t"\nstages = {stages}\n'))
+
+
+def test_train_cells_need_rollout_cells_and_known_methods(tmp_path: Path) -> None:
+    text = ('[pipeline]\nname = "t"\nstages = ["rollout", "gen-hints", "train"]\n[rollout]\nscenarios = ["merging"]\n'
+            'densities = ["medium"]\n')
+    with pytest.raises(ConfigError, match="trilemma/medium is not a rollout cell"):
+        load_profile(_write(tmp_path, text + '[train]\nmethods = ["hcrmp"]\n'))
+    with pytest.raises(ConfigError, match="unknown method"):
+        load_profile(_write(tmp_path, text + '[train]\nmethods = ["sac"]\nscenarios = ["merging"]\n'))
+    with pytest.raises(ConfigError, match="train.ppo.seed"):
+        load_profile(_write(tmp_path, text + '[train]\nscenarios = ["merging"]\nppo = { seed = 3 }\n'))
+    profile, _ = load_profile(_write(tmp_path, text + '[train]\nmethods = ["ppo", "hcrmp-no-csa"]\n'
+                                     'scenarios = ["merging"]\nseeds = [0, 1]\n'))
+    assert [s for s, _ in plan(profile)] == [
+        "rollout/merging/medium", "gen-hints", "gen-hints/no-retrieval", "train/ppo/merging/medium/seed0",
+        "train/ppo/merging/medium/seed1", "train/hcrmp-no-csa/merging/medium/seed0",
+        "train/hcrmp-no-csa/merging/medium/seed1"]
 
 
 def test_cells_and_relative_corpus(tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 #
 #   docker build -t hcrmp-data .
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data
+#   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data repro --profile smoke
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data verify /results
 #
 # torch comes from the CPU wheel index (about 200 MB, not a multi-GB CUDA build), pinned by
@@ -31,10 +32,11 @@ RUN pip install --index-url https://download.pytorch.org/whl/cpu torch==2.13.0 \
         > /tmp/requirements.txt \
     && pip install -c constraints.txt -r /tmp/requirements.txt
 
-# The package and its knowledge-base corpus (build-kb reads kb/ relative to this folder).
+# The package, its knowledge-base corpus and the pipeline profiles (a profile's paths are relative to this folder).
 COPY README.md ./
 COPY hcrmp_data ./hcrmp_data
 COPY kb ./kb
+COPY pipelines ./pipelines
 RUN pip install -c constraints.txt --no-deps . \
     && pip check
 

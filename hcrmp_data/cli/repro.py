@@ -11,7 +11,7 @@ from hcrmp_data.cli._common import Context, dumps_toml, emit_json, json_option
 
 
 class _Display:
-    """One line per stage on stderr, and a progress bar for stages with items (rollout episodes)."""
+    """One line per stage on stderr, and a progress bar for stages with items (rollout episodes, train steps)."""
 
     def __init__(self) -> None:
         self._bar: Any = None
@@ -22,7 +22,8 @@ class _Display:
             return None
         from tqdm import tqdm
 
-        self._bar = tqdm(total=items, desc=f"  {stage}", unit="ep", disable=None, leave=False)
+        unit = "step" if stage.startswith("train/") else "ep"
+        self._bar = tqdm(total=items, desc=f"  {stage}", unit=unit, disable=None, leave=False)
         return self._bar.update
 
     def done(self, run: Any) -> None:

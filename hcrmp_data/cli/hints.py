@@ -81,10 +81,12 @@ def bench_scm_cmd(queries: int, seed: int, as_json: bool) -> None:
     if as_json:
         emit_json({size: {k: r[k] for k in ("p50_us", "p99_us", "bruteforce_p99_us")} for size, r in result.items()})
         return
-    click.echo("| entries | p50 us | p99 us | brute-force p50 us | brute-force p99 us | recall@1 | build s |")
-    click.echo("|---|---|---|---|---|---|---|")
+    click.echo("| entries | p50 us | p99 us | CPU p50 us | CPU p99 us | brute-force p50 us | brute-force p99 us "
+               "| brute-force CPU p99 us | recall@1 | build s |")
+    click.echo("|---|---|---|---|---|---|---|---|---|---|")
     for size, r in result.items():
-        click.echo(f"| {size} | {r['p50_us']} | {r['p99_us']} | {r['bruteforce_p50_us']} | {r['bruteforce_p99_us']} "
+        click.echo(f"| {size} | {r['p50_us']} | {r['p99_us']} | {r['cpu_p50_us']} | {r['cpu_p99_us']} "
+                   f"| {r['bruteforce_p50_us']} | {r['bruteforce_p99_us']} | {r['bruteforce_cpu_p99_us']} "
                    f"| {r['recall']:.3f} | {r['build_s']} |")
 
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hcrmp_data.errors import ConfigError
+
 
 @dataclass(frozen=True)
 class BankConfig:
@@ -30,6 +32,11 @@ class BankConfig:
     ef_construction: int = 64  # HNSW build beam
     ef_search: int = 32  # HNSW search beam
     candidates: int = 8  # neighbours re-ranked exactly
+
+    def __post_init__(self) -> None:
+        for name in ("exact_below", "hnsw_m", "ef_construction", "ef_search", "candidates"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"scm.bank.{name}: must be >= 1, got {getattr(self, name)}")
 
 
 class _Partition:

@@ -3,17 +3,23 @@
 ``build_rollout(home, RolloutConfig(...))`` runs the episodes in spawned worker processes (libsumo
 allows one simulation per process and is never imported here) and writes ``episodes``, ``steps``,
 ``agents`` and ``conditions`` (the hint-period conditions of ``hcrmp_data.hints.conditions``).
+Names are resolved lazily so that importing the package (the CLI does) loads nothing heavy.
 """
 
 from __future__ import annotations
 
-from hcrmp_data.rollout.build import (
-    FORMAT_VERSION,
-    ROLLOUT_KIND,
-    RolloutConfig,
-    RolloutResult,
-    build_rollout,
-    episode_seed,
-)
+from typing import Any
 
 __all__ = ["FORMAT_VERSION", "ROLLOUT_KIND", "RolloutConfig", "RolloutResult", "build_rollout", "episode_seed"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "RolloutConfig":
+        from hcrmp_data.rollout.config import RolloutConfig
+
+        return RolloutConfig
+    if name in __all__:
+        from hcrmp_data.rollout import build
+
+        return getattr(build, name)
+    raise AttributeError(f"module 'hcrmp_data.rollout' has no attribute {name!r}")

@@ -13,8 +13,9 @@ import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_artifact, emit_json, json_option
 from hcrmp_data.kb.build import KbBuildConfig
+from hcrmp_data.kb.embedders import EMBEDDERS
 
-EMBEDDER_CHOICE = click.Choice(["minilm", "hash", "openai", "hybrid"])
+EMBEDDER_CHOICE = click.Choice(list(EMBEDDERS))
 
 
 def _embedder_flags(fn: Any) -> Any:

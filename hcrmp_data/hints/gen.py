@@ -175,6 +175,35 @@ def summarise(table: pa.Table, window_ms: float = DEFAULT_WINDOW_MS) -> dict[str
     }
 
 
+def informativeness(table: pa.Table, rollouts: Sequence[Artifact]) -> dict[str, float]:
+    """How much the hints say along the input rollouts' episodes (no SCM draws: each condition's mean).
+
+    ``distinct_conditions_per_episode`` and ``within_episode_weight_std`` (std of the condition's mean
+    anchored safety weight along an episode, averaged over episodes); a grid collapsed to (scenario,
+    density) would give 1 and 0. ``hints.report.replay_report`` measures the same through the SCM.
+    """
+    import numpy as np
+
+    sums: dict[str, list[float]] = {}
+    for ph, w in zip(table.column("prompt_hash").to_pylist(), table.column("safety").to_pylist(), strict=True):
+        if w is not None:
+            sums.setdefault(ph, []).append(w)
+    mean = {ph: float(np.mean(v)) for ph, v in sums.items()}
+    distinct, stds = [], []
+    for artifact in rollouts:
+        per_episode: dict[int, list[str]] = {}
+        data = artifact.table("conditions", columns=["episode", "condition_json"]).to_pydict()
+        for ep, text in zip(data["episode"], data["condition_json"], strict=True):
+            per_episode.setdefault(ep, []).append(Condition.from_json(text).prompt_hash(TEMPLATE_VERSION))
+        for hashes in per_episode.values():
+            distinct.append(len(set(hashes)))
+            weights = [mean[h] for h in hashes if h in mean]
+            if weights:
+                stds.append(float(np.std(weights)))
+    return {"distinct_conditions_per_episode": float(np.mean(distinct)) if distinct else 0.0,
+            "within_episode_weight_std": float(np.mean(stds)) if stds else 0.0}
+
+
 def _open_kind(store: Any, ref: str, kind: str, flag: str) -> Artifact:
     artifact = store.open(ref)
     if artifact.kind != kind:
@@ -244,6 +273,8 @@ def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] =
             table = pa.concat_tables([old.table("hints").cast(table.schema), table])
         writer.write_table("hints", table, sort_by=[("prompt_hash", "ascending"), ("sample", "ascending")])
         summary = summarise(table)
+        if rollouts:
+            summary["informativeness"] = informativeness(table, rollouts)
         summary["new_conditions"] = len(wanted)
         summary["backend"] = config.backend
         summary["retrieval"] = config.retrieval

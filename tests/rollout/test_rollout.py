@@ -69,7 +69,10 @@ def test_hints_vary_within_an_episode(rollout) -> None:  # noqa: ANN001
 
     home, result = rollout
     kb = build_kb(home, embedder="hash").artifact.id
-    hints = gen_hints(home, HintsConfig(), conditions=[result.artifact.id], kb=kb).artifact
+    generated = gen_hints(home, HintsConfig(), conditions=[result.artifact.id], kb=kb)
+    info = generated.summary["informativeness"]
+    assert info["distinct_conditions_per_episode"] > 3 and info["within_episode_weight_std"] > 0.01
+    hints = generated.artifact
     cache = SemanticCache(hints, run_seed=0)
     safety: dict[int, list[float]] = {}
     for row in result.artifact.table("conditions").to_pylist():

@@ -563,12 +563,7 @@ def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConf
         from hcrmp_data.hints.schemas import LOOKUPS
         from hcrmp_data.rl.schemas import EVAL_EPISODES, EVAL_STEPS, arrow_schema
 
-        episodes, steps, lookups = [], [], []
-        for ck in ckpts:
-            result = _run_episodes(ck, scenario, seeds, workers, str(store.home))
-            episodes += result[0]
-            steps += result[1]
-            lookups += result[2]
+        episodes, steps, lookups = _run_episodes(ckpts, scenario, seeds, workers, str(store.home))
         ep = pa.Table.from_pylist(episodes, schema=arrow_schema(EVAL_EPISODES))
         st = pa.Table.from_pylist(steps, schema=arrow_schema(EVAL_STEPS))
         lk = pa.concat_tables(lookups) if lookups else arrow_schema(LOOKUPS).empty_table()
@@ -600,24 +595,29 @@ def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:
     return values[0]
 
 
-def _run_episodes(ck: _Checkpoint, scenario: str, seeds: Sequence[tuple[int, str]], workers: int,
+def _run_episodes(ckpts: Sequence[_Checkpoint], scenario: str, seeds: Sequence[tuple[int, str]], workers: int,
                   home: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
-    """Episodes of one checkpoint over worker processes; merged in episode order (worker-independent)."""
+    """Every checkpoint's episodes over one pool of worker processes, merged in (checkpoint, episode) order.
+
+    A task is one checkpoint's share of the episodes; each worker runs its tasks one after another,
+    so a process never holds two simulations, and the merged rows do not depend on ``workers``.
+    """
     from hcrmp_data.rl.envs import EnvSpec
 
-    cfg = ck.config
-    spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
-                   hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
-                   max_agents=int(cfg["max_agents"]))
     jobs = [(j, s, d) for j, (s, d) in enumerate(seeds)]
-    n = min(workers, len(jobs))
-    chunks = [jobs[i::n] for i in range(n)]
-    policy = str(ck.artifact.path)
-    meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
-    with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
-        results = list(pool.map(_episodes_worker, [policy] * n, [spec] * n, chunks, [meta] * n))
-    episodes = sorted((e for r in results for e in r[0]), key=lambda e: e["episode"])
-    steps = sorted((s for r in results for s in r[1]), key=lambda s: (s["episode"], s["step"]))
+    per_ckpt = max(1, min(workers, len(jobs)))
+    tasks = []
+    for ck in ckpts:
+        cfg = ck.config
+        spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
+                       hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
+                       max_agents=int(cfg["max_agents"]))
+        meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
+        tasks += [(str(ck.artifact.path), spec, jobs[i::per_ckpt], meta) for i in range(per_ckpt)]
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=get_context("spawn")) as pool:
+        results = list(pool.map(_episodes_worker, *zip(*tasks, strict=True)))
+    episodes = sorted((e for r in results for e in r[0]), key=lambda e: (e["checkpoint"], e["episode"]))
+    steps = sorted((s for r in results for s in r[1]), key=lambda s: (s["checkpoint"], s["episode"], s["step"]))
     lookups = [t for r in results for t in r[2] if t is not None]
     return episodes, steps, lookups
 

@@ -23,6 +23,13 @@ TINY = ["--scenario", "overtaking", "--density", "low", "--steps", "128", "--see
         "--set", "ppo.network.gru_size=16", "--set", "ppo.network.frames=2"]
 
 
+def with_option(args: list[str], flag: str, value: str) -> list[str]:
+    """``args`` with ``flag``'s value replaced."""
+    out = list(args)
+    out[out.index(flag) + 1] = value
+    return out
+
+
 def invoke(home: Path, *args: str) -> dict[str, Any]:
     result = CliRunner().invoke(cli, ["--home", str(home), *args, "--json"])
     assert result.exit_code == 0, (result.output, result.exception)
@@ -160,3 +167,18 @@ def test_vlm_reward_and_mc_ppo_train(base: dict[str, Any], tmp_path: Path) -> No
     mc = invoke(home, "train", "--method", "mc-ppo", "--hints", base["hints"], *TINY)  # --hints unused: a note
     assert vlm["summary"]["method"] == "vlm-reward" and vlm["summary"]["hints"] is None
     assert mc["summary"]["paper_row"] == "" and mc["artifact"] != vlm["artifact"]
+
+
+def test_one_env_methods_and_two_seed_eval(trained: dict[str, Any], base: dict[str, Any],
+                                                 tmp_path: Path) -> None:
+    home = copy_home({"home": trained["home"]}, tmp_path / "f")
+    one_env = with_option(with_option(TINY, "--envs", "1"), "--steps", "64")  # the learner in the env's worker
+    llm = invoke(home, "train", "--method", "llm-reward", "--hints", base["hints"], *one_env)
+    cur0 = invoke(home, "train", "--method", "curriculum-ppo", *one_env)
+    cur1 = invoke(home, "train", "--method", "curriculum-ppo", *with_option(one_env, "--seed", "1"))
+    assert llm["summary"]["scm"]["lookups"] > 0 and cur0["summary"]["paper_row"] == "E2ECLA"
+    ev = invoke(home, "eval", "--checkpoint", cur0["artifact"], "--checkpoint", cur1["artifact"],
+                "--checkpoint", trained["artifact"], "--episodes", "1", "--workers", "2")
+    rows = {r["method"]: r for r in ev["metrics"]}
+    assert rows["curriculum-ppo"]["seeds"] == 2 and rows["curriculum-ppo"]["ci"] == "seeds+episodes"
+    assert rows["hcrmp"]["ci"] == "episodes" and rows["hcrmp"]["paper_row"] == "HCRMP"

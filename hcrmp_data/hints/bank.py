@@ -10,7 +10,8 @@ extreme), so the nearest entry lies in the query's own partition whenever that p
 only an empty partition sends the search to the others. Within a partition: below ``exact_below``
 entries a numpy scan gives the exact nearest (ties to the earliest entry); from then on a FAISS HNSW
 graph, built and searched on one thread in insertion order (the same run gives the same graph and
-answers), proposes ``candidates`` neighbours that are re-ranked exactly by (distance, entry).
+answers), proposes ``candidates`` neighbours with their exact distances, and the best by (distance,
+entry) wins.
 ``bench scm`` reports its agreement with brute force next to the latencies.
 """
 
@@ -49,6 +50,7 @@ class _Partition:
         self.positions = np.zeros(256, dtype=np.int64)
         self.n = 0
         self.hnsw = None
+        self._out: tuple[np.ndarray, np.ndarray] | None = None  # search output buffers
 
     def add(self, position: int, vector: np.ndarray) -> None:
         if self.n == len(self.vectors):
@@ -80,16 +82,25 @@ class _Partition:
                 d2[self.positions[: self.n] == exclude] = np.inf
             i = int(np.argmin(d2))
             return (int(self.positions[i]), float(d2[i])) if np.isfinite(d2[i]) else (-1, np.inf)
-        _, idx = self.hnsw.search(q.reshape(1, self.dim), self.config.candidates + 1)
-        local = idx[0][idx[0] >= 0]
-        pos = self.positions[local]
-        keep = pos != exclude
-        local, pos = local[keep], pos[keep]
-        if len(local) == 0:
-            return -1, np.inf
-        d2 = ((self.vectors[local] - q) ** 2).sum(axis=1)
-        best = np.lexsort((pos, d2))[0]
-        return int(pos[best]), float(d2[best])
+        import faiss
+
+        k = self.config.candidates + 1
+        if self._out is None or self._out[0].shape[1] != k:
+            self._out = (np.empty((1, k), dtype=np.float32), np.empty((1, k), dtype=np.int64))
+        dist, idx = self._out
+        query = np.ascontiguousarray(q.reshape(1, self.dim))
+        # the low-level call into preallocated buffers: a fallback search is ~50 us, the wrapper's
+        # allocations and checks were 10% of it
+        self.hnsw.search_c(1, faiss.swig_ptr(query), k, faiss.swig_ptr(dist), faiss.swig_ptr(idx))
+        best_pos, best_d2 = -1, np.inf
+        positions = self.positions
+        for d2, local in zip(dist[0].tolist(), idx[0].tolist(), strict=True):  # exact L2 of each candidate
+            if local < 0:
+                continue
+            pos = int(positions[local])
+            if pos != exclude and (d2 < best_d2 or (d2 == best_d2 and pos < best_pos)):
+                best_pos, best_d2 = pos, d2
+        return best_pos, best_d2
 
 
 class NearestBank:

@@ -119,7 +119,7 @@ def load_episodes(rollout: Artifact, episodes: Sequence[int] | None = None,
         raise HcrmpError(f"--episode {missing[0]}: {rollout.id} has episodes {min(ep_rows)}..{max(ep_rows)}")
     if len(set(chosen)) != len(chosen):
         raise HcrmpError("--episode: each episode at most once")
-    wanted = pa_int_array(chosen)
+    wanted = _int_array(chosen)
     steps = _filtered(rollout, "steps", wanted, drop=("obs",))
     agents = _filtered(rollout, "agents", wanted)
     conditions = _filtered(rollout, "conditions", wanted)
@@ -145,7 +145,7 @@ def load_episodes(rollout: Artifact, episodes: Sequence[int] | None = None,
     return out
 
 
-def pa_int_array(values: Sequence[int]) -> pa.Array:
+def _int_array(values: Sequence[int]) -> pa.Array:
     import pyarrow as pa
 
     return pa.array(values, type=pa.int32())

@@ -2,7 +2,9 @@
 
 A checkpoint is a directory::
 
-    manifest.json          format, format_version, sha256 of every other file (checked on load)
+    manifest.json          format, format_version, sha256 of every other file (checked on load);
+                           ``checkpoint.json`` instead inside a store artifact (``rl.stage``), whose
+                           ``manifest.json`` names are the store's (its directory scan takes every one)
     config.json            the training config, as written by ``dataclasses.asdict``
     model.safetensors      the ActorCritic state_dict
     training.safetensors   optimizer tensors ("optimizer/<param>/<key>") and torch's CPU RNG state
@@ -34,6 +36,7 @@ from hcrmp_data.errors import HcrmpError
 
 FORMAT = "hcrmp-ppo-checkpoint"
 FORMAT_VERSION = 1
+MANIFEST_NAMES = ("manifest.json", "checkpoint.json")  # a plain checkpoint directory's, one inside an artifact
 _FILES = ("config.json", "model.safetensors", "training.safetensors", "state.json")
 
 
@@ -81,6 +84,7 @@ def save_checkpoint(
     optimizer: Mapping[str, Any],
     rng: Mapping[str, Any],
     progress: Mapping[str, Any],
+    manifest_name: str = "manifest.json",
 ) -> Path:
     """Write a checkpoint directory at ``path`` (replacing one that is there) and return it."""
     path = Path(path)
@@ -112,7 +116,9 @@ def save_checkpoint(
     }
     _write_json(tmp / "state.json", state)
     manifest = {**meta, "format_version": FORMAT_VERSION, "sha256": {f: _sha256(tmp / f) for f in _FILES}}
-    _write_json(tmp / "manifest.json", manifest)
+    if manifest_name not in MANIFEST_NAMES:
+        raise ValueError(f"manifest_name must be one of {MANIFEST_NAMES}, got {manifest_name!r}")
+    _write_json(tmp / manifest_name, manifest)
 
     old = path.with_name(path.name + ".old")
     if path.exists():
@@ -126,7 +132,7 @@ def save_checkpoint(
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read and verify a checkpoint directory; every failure is a ``CheckpointError`` naming the file."""
     path = Path(path)
-    manifest = _read_json(path / "manifest.json")
+    manifest = _read_json(manifest_path(path))
     if manifest.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not an hcrmp-data PPO checkpoint (format {manifest.get('format')!r})")
     if manifest.get("format_version") != FORMAT_VERSION:
@@ -141,7 +147,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             raise CheckpointError(f"{file}: missing from the checkpoint")
         if _sha256(file) != hashes.get(name):
             raise CheckpointError(
-                f"{file}: sha256 does not match manifest.json; the file is corrupted or was replaced"
+                f"{file}: sha256 does not match {manifest_path(path).name}; the file is corrupted or was replaced"
             )
 
     model = load_weights(path / "model.safetensors")
@@ -163,6 +169,15 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         rng=rng,
         progress=state["progress"],
     )
+
+
+def manifest_path(path: str | Path) -> Path:
+    """The checkpoint's manifest file: ``manifest.json``, else ``checkpoint.json`` (inside an artifact)."""
+    path = Path(path)
+    for name in MANIFEST_NAMES[1:]:
+        if (path / name).is_file() and not (path / MANIFEST_NAMES[0]).exists():
+            return path / name
+    return path / MANIFEST_NAMES[0]
 
 
 def load_weights(path: str | Path) -> dict[str, torch.Tensor]:

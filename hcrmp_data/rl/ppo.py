@@ -507,12 +507,13 @@ POLICY_DIR = "policy"  # where a checkpoint *artifact* (rl.stage) keeps the chec
 def checkpoint_dir_of(path: str | Path) -> Path:
     """The checkpoint directory of ``path``: itself, or ``path/policy`` for a checkpoint artifact.
 
-    A store artifact's ``manifest.json`` is the store's, so the stage keeps the checkpoint (with its
-    own manifest) in ``policy/``; readers (``load_policy``, the rollout worker) accept either.
+    A store artifact's ``manifest.json`` is the store's, so the stage keeps the checkpoint in
+    ``policy/`` with its own manifest named ``checkpoint.json``; readers (``load_policy``, the rollout
+    worker) accept either path.
     """
     path = Path(path)
     inner = path / POLICY_DIR
-    if (inner / "manifest.json").is_file() and not (path / "model.safetensors").exists():
+    if (inner / "checkpoint.json").is_file() and not (path / "model.safetensors").exists():
         return inner
     return path
 

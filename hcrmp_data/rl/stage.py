@@ -4,7 +4,8 @@
 with SUMO envs in spawned workers, and writes a ``checkpoint`` artifact::
 
     policy/               the PPO checkpoint directory (safetensors weights, config, RNG state,
-                          progress; its own manifest) - ``ppo.load_policy`` reads the artifact
+                          progress; its own manifest ``checkpoint.json``) - ``ppo.load_policy``
+                          reads the artifact
     curve.parquet         one row per update: losses, returns, per-critic figures, hint shares
     curve.png             the learning curve (and the hint outcome shares)
     lookups.parquet       every Semantic Cache lookup of the run (hints.schemas.LOOKUPS)
@@ -51,7 +52,7 @@ if TYPE_CHECKING:
     from hcrmp_data.rl.ppo import CurveRow, PPOConfig
     from hcrmp_data.store import Artifact
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2  # 2: policy/checkpoint.json (1 had policy/manifest.json, which store scans took for an artifact)
 CHECKPOINT_IMPL = 1
 EVAL_FORMAT = 1
 EVAL_IMPL = 1
@@ -170,7 +171,7 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
         run_dir = writer.dir / "run"  # per-update checkpoints and lookups; removed before the manifest
         run_dir.mkdir(parents=True, exist_ok=True)
         last = run_dir / "last"
-        policy_done = (writer.dir / "policy" / "manifest.json").is_file()
+        policy_done = (writer.dir / "policy" / "checkpoint.json").is_file()
         if not policy_done:
             start_update = _completed_updates(last)
             for part in run_dir.glob("lookups-*.parquet"):
@@ -316,7 +317,7 @@ def _write_policy(last: Path, target: Path, method: Method, config: TrainConfig)
     progress["method"] = method.name
     progress["hint_dim"] = method.hint_dim
     save_checkpoint(target, config=ckpt.config, model=ckpt.model, optimizer=ckpt.optimizer, rng=ckpt.rng,
-                    progress=progress)
+                    progress=progress, manifest_name="checkpoint.json")  # manifest.json names are the store's
 
 
 def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo: PPOConfig,

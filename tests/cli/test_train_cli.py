@@ -84,13 +84,22 @@ def test_train_json_and_artifact_contents(trained: dict[str, Any], base: dict[st
     paths = {f["path"] for f in art.files}
     assert {"policy/model.safetensors", "policy/config.json", "policy/state.json", "curve.png", "layout.json"} <= paths
     assert not any(p.startswith("run/") for p in paths)  # the per-update scratch is gone
+    assert "policy/checkpoint.json" in paths and not any(p.endswith("manifest.json") for p in paths)
+    from hcrmp_data.store import Store
+    from hcrmp_data.store.verify import verify
+
+    report = verify(str(trained["home"] / "artifacts"), Store(trained["home"]))  # a directory scan
+    assert report.ok and len(report.checks) == len(Store(trained["home"]).list())  # only real artifacts
     curve = art.table("curve").to_pylist()
     assert [r["update"] for r in curve] == [1] and "steps_per_s" not in curve[0]
     assert 0.0 <= curve[0]["hint_delivered"] <= 1.0
     shares = trained["summary"]["scm"]["shares"]
     assert sum(shares.values()) == pytest.approx(1.0)
     assert "not installed" in trained["summary"]["tensorboard"]
-    assert set(art.table("misses").column_names) >= {"condition_json", "count"}
+    misses = art.table("misses")
+    assert set(misses.column_names) >= {"condition_json", "count"}
+    topped = invoke(trained["home"], "gen-hints", "--top-up", trained["artifact"], "--samples", "2")
+    assert topped["summary"]["new_conditions"] == misses.num_rows  # gen-hints --top-up reads the misses
 
 
 def test_same_command_same_bytes_whatever_the_worker_count(trained: dict[str, Any], base: dict[str, Any],
@@ -131,11 +140,12 @@ def test_bad_inputs_are_one_line_errors(base: dict[str, Any], tmp_path: Path,
                                   lambda w: w.write_json("x.json", {}))
     assert "format version 2" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", future.id, *TINY)
     assert "not a checkpoint" in error_of(home, capsys, "eval", "--checkpoint", base["hints"])
-    fake, _ = Store(home).build(
-        ArtifactSpec(kind="checkpoint", format_version=1, impl_version=1,
-                     config={"method": "hcrmp", "max_agents": 10, "scenario": "overtaking", "density": "low"}),
-        lambda w: w.write_json("layout.json", {"method": "hcrmp", "obs_dim": 120 - 13, "hint_features": ["lambda"]}))
-    assert "observation layout" in error_of(home, capsys, "eval", "--checkpoint", fake.id)
+    for version, expected in ((2, "observation layout"), (1, "format version 1")):
+        fake, _ = Store(home).build(
+            ArtifactSpec(kind="checkpoint", format_version=version, impl_version=1,
+                         config={"method": "hcrmp", "max_agents": 10, "scenario": "overtaking", "density": "low"}),
+            lambda w: w.write_json("layout.json", {"method": "hcrmp", "obs_dim": 107, "hint_features": ["lambda"]}))
+        assert expected in error_of(home, capsys, "eval", "--checkpoint", fake.id)
 
 
 def test_tampered_or_hostile_checkpoint_never_runs(trained: dict[str, Any], base: dict[str, Any], tmp_path: Path,

@@ -85,6 +85,9 @@ def test_every_method_is_named_and_unknown_is_an_error() -> None:
     assert get_method("ppo").hint_dim == 0 and get_method("ppo").reward_components == ()
     assert get_method("mc-ppo").weights == "equal" and not get_method("mc-ppo").needs_hints
     assert get_method("hcrmp-no-csa").retrieval is False and get_method("hcrmp").retrieval is True
+    from hcrmp_data.cli.train import METHOD_NAMES
+
+    assert METHOD_NAMES == tuple(METHODS)  # --help lists them without importing the methods module
 
 
 def test_curriculum_schedule_by_thirds() -> None:

@@ -180,6 +180,7 @@ class HintEnv(gym.Wrapper):
         self._local_steps += 1
         if self.method.reward == "hint":
             rewards = info["rewards"]
+            info["env_reward"] = reward  # the env's own scalar, what evaluation reports for every method
             reward = float(sum(w * rewards[c] for w, c in zip(self._weights, COMPONENTS, strict=True)))
         if not (terminated or truncated) and self._t % self.spec_.hint_period == 0:
             self._refresh(obs)

@@ -652,6 +652,7 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
                           "ego_speed": ego.speed, "ego_accel": ego.accel, "ego_yaw_rate": ego.yaw_rate,
                           "ego_steer": ego.steer, "obs": np.asarray(obs[:raw], np.float32).tolist()}
                 obs, reward, terminated, truncated, info = env.step(action)
+                reward = info.get("env_reward", reward)  # the env's scalar for every method (llm-reward shapes it)
                 steps.append({"checkpoint": meta["checkpoint"], "episode": j, "step": t, **before,
                               "action_throttle": float(action[0]), "action_steer": float(action[1]),
                               "reward": float(reward), **{f"reward_{c}": float(info["rewards"][c]) for c in COMPONENTS},

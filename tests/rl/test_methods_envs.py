@@ -135,8 +135,8 @@ def test_no_scm_replaces_late_hints_by_equal_weights_and_no_asr() -> None:
 def test_llm_reward_is_the_hint_weighted_sum() -> None:
     env, _ = wrapped("llm-reward")
     env.reset(seed=0)
-    _, reward, *_ = env.step(np.zeros(2, np.float32))
-    assert reward == pytest.approx(0.6 * -0.1 + 0.3 * 0.2 + 0.1 * -0.05)
+    _, reward, *_, info = env.step(np.zeros(2, np.float32))
+    assert reward == pytest.approx(0.6 * -0.1 + 0.3 * 0.2 + 0.1 * -0.05) and info["env_reward"] == 0.05
     plain, _ = wrapped("ppo")
     plain.reset(seed=0)
     assert plain.step(np.zeros(2, np.float32))[1] == 0.05  # other methods keep the env's reward

@@ -198,7 +198,7 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
                 _run_training(*args, in_process=False, report=report)
             timings["wall_s"] = time.perf_counter() - t0
             _write_policy(last, writer.dir / "policy", method, config)
-        _finish(writer, run_dir, method, config, ppo, hints_artifact, timings)
+        _finish(writer, run_dir, method, config, ppo, hints_artifact, timings, store.home / "tensorboard" / spec.id)
 
     artifact, created = store.build(spec, fill)
     return StageResult(artifact, created, dict(artifact.summary))
@@ -321,7 +321,7 @@ def _write_policy(last: Path, target: Path, method: Method, config: TrainConfig)
 
 
 def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo: PPOConfig,
-            hints_artifact: Artifact | None, timings: dict[str, Any]) -> None:
+            hints_artifact: Artifact | None, timings: dict[str, Any], tensorboard_dir: Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -372,7 +372,7 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
         "steps_per_s": float(np.mean(timings["steps_per_s"])) if timings.get("steps_per_s") else None,
         "wall_s": timings.get("wall_s"),
         "hints": hints_artifact.id if hints_artifact is not None else None,
-        "tensorboard": _tensorboard(writer, flat),
+        "tensorboard": _tensorboard(tensorboard_dir, flat),
     }
     if method.needs_hints and lookups_total:
         all_parts = [pq.read_table(parts[u]) for u in sorted(parts)]
@@ -444,13 +444,12 @@ def curve_png(rows: Sequence[dict[str, Any]], method: Method) -> bytes:
     return buf.getvalue()
 
 
-def _tensorboard(writer: Any, rows: Sequence[dict[str, Any]]) -> str:
+def _tensorboard(target: Path, rows: Sequence[dict[str, Any]]) -> str:
     """Event files outside the artifact (they hold wall times), only when tensorboard is installed."""
     if importlib.util.find_spec("tensorboard") is None:
         return "not written: the tensorboard package is not installed"
     from torch.utils.tensorboard import SummaryWriter
 
-    target = writer.path("curve.png").parents[2] / "tensorboard" / writer.path("curve.png").parent.name
     with SummaryWriter(str(target)) as tb:
         for r in rows:
             for key, value in r.items():

@@ -135,6 +135,34 @@ class EvalCells:
 
 
 @dataclass(frozen=True)
+class SweepConfig:
+    """The ``[sweep]`` table: the surrogate's hallucination rate as a sweep (the paper's central claim)."""
+
+    hallucination_rates: tuple[float, ...] = ()  # hints.surrogate.rate values; each gets its own hints, runs, eval
+
+    def __post_init__(self) -> None:
+        for rate in self.hallucination_rates:
+            if not 0.0 <= rate <= 1.0:
+                raise ConfigError(f"sweep.hallucination_rates: {rate} is not a probability in [0, 1]")
+        if len(set(self.hallucination_rates)) != len(self.hallucination_rates):
+            raise ConfigError("sweep.hallucination_rates: each rate at most once")
+
+
+def rate_tag(rate: float | None) -> str:
+    """Stage-name suffix of a sweep rate: ``/rate-0.42``; empty without a sweep."""
+    return "" if rate is None else f"/rate-{rate:g}"
+
+
+@dataclass(frozen=True)
+class HintVariant:
+    """One hints artifact a profile builds."""
+
+    stage: str  # gen-hints[/no-retrieval][/rate-R]
+    config: HintsConfig
+    rate: float | None  # sweep rate, None without a sweep
+
+
+@dataclass(frozen=True)
 class ReportConfig:
     """The ``[report]`` table: what the Markdown report draws besides its tables."""
 
@@ -161,10 +189,17 @@ class Profile:
     hints: HintsConfig = field(default_factory=HintsConfig)  # [hints]: gen-hints over every rollout
     train: TrainCells = field(default_factory=TrainCells)  # [train]
     eval: EvalCells = field(default_factory=EvalCells)  # [eval]
+    sweep: SweepConfig = field(default_factory=SweepConfig)  # [sweep]: hallucination-rate sweep (optional)
     report: ReportConfig = field(default_factory=ReportConfig)  # [report]
 
     def __post_init__(self) -> None:
         stages = self.pipeline.stages
+        if self.sweep.hallucination_rates:
+            if self.hints.backend != "surrogate":
+                raise ConfigError("sweep.hallucination_rates: only the surrogate backend has a hallucination rate; "
+                                  "set hints.backend = \"surrogate\"")
+            if "gen-hints" not in stages:
+                raise ConfigError("sweep.hallucination_rates: the sweep varies the hints; add 'gen-hints'")
         if "train" not in stages:
             return
         from hcrmp_data.rl.methods import get_method
@@ -183,19 +218,43 @@ class Profile:
     def name(self) -> str:
         return self.pipeline.name
 
-    def hint_variants(self) -> list[tuple[str, HintsConfig]]:
-        """(stage name, config) of the hints artifacts the train methods need: the profile's, and the other
-        retrieval setting when a method asks for it (hcrmp-no-csa needs hints without retrieval)."""
+    def rates(self) -> tuple[float | None, ...]:
+        """The sweep's hallucination rates, or (None,) without a sweep."""
+        return self.sweep.hallucination_rates or (None,)
+
+    def hint_variants(self) -> list[HintVariant]:
+        """The hints artifacts to build: the profile's, the other retrieval setting when a method asks for it
+        (hcrmp-no-csa needs hints without retrieval), each once per sweep rate."""
         from hcrmp_data.rl.methods import get_method
 
-        out = [("gen-hints", self.hints)]
-        if "train" in self.pipeline.stages:
-            wanted = {get_method(m).retrieval for m in self.train.methods if get_method(m).needs_hints}
-            other = not self.hints.retrieval
+        other = not self.hints.retrieval
+        wanted = ({get_method(m).retrieval for m in self.train.methods if get_method(m).needs_hints}
+                  if "train" in self.pipeline.stages else set())
+        out = []
+        for rate in self.rates():
+            base = self.hints if rate is None else dataclasses.replace(
+                self.hints, surrogate=dataclasses.replace(self.hints.surrogate, rate=rate))
+            out.append(HintVariant("gen-hints" + rate_tag(rate), base, rate))
             if other in wanted:
                 name = "gen-hints/retrieval" if other else "gen-hints/no-retrieval"
-                out.append((name, dataclasses.replace(self.hints, retrieval=other)))
+                out.append(HintVariant(name + rate_tag(rate), dataclasses.replace(base, retrieval=other), rate))
         return out
+
+    def train_runs(self) -> list[tuple[str, TrainConfig, float | None]]:
+        """(stage name, config, sweep rate) of every checkpoint; methods that read no hints train once."""
+        from hcrmp_data.rl.methods import get_method
+
+        out = []
+        for run in self.train.runs():
+            name = f"train/{run.method}/{run.scenario}/{run.density}/seed{run.seed}"
+            rates = self.rates() if get_method(run.method).needs_hints else (None,)
+            out.extend((name + rate_tag(rate), run, rate) for rate in rates)
+        return out
+
+    def eval_stages(self) -> list[tuple[str, tuple[str, str], float | None]]:
+        """(stage name, training cell, sweep rate) of every eval artifact."""
+        return [(f"eval/{sc}/{d}" + rate_tag(rate), (sc, d), rate) for sc, d in self.train.cells()
+                for rate in self.rates()]
 
 
 def project_root() -> Path:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hcrmp_data.pipelines.config import Profile
+from hcrmp_data.pipelines.config import Profile, rate_tag
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
@@ -228,6 +228,47 @@ def _returns_png(evals: Sequence[Artifact], path: Path, dpi: int) -> None:
     plt.close(fig)
 
 
+def _sweep_png(rows: Sequence[dict[str, Any]], path: Path, dpi: int) -> None:
+    """SR and CR against the surrogate's hallucination rate, one line per method and evaluated cell."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    keys = sorted({(r["method"], r["scenario"], r["density"]) for r in rows})
+    for ax, metric in zip(axes, ("SR", "CR"), strict=True):
+        for method, scenario, density in keys:
+            key = (method, scenario, density)
+            mine = sorted((r for r in rows if (r["method"], r["scenario"], r["density"]) == key),
+                          key=lambda r: r["rate"])
+            low = [r[metric] - r[f"{metric}_lo"] for r in mine]
+            high = [r[f"{metric}_hi"] - r[metric] for r in mine]
+            ax.errorbar([r["rate"] for r in mine], [r[metric] for r in mine], yerr=[low, high],
+                        marker="o", capsize=3, label=f"{method} ({scenario}, {density})")
+        ax.axvline(0.4205, color="#888888", linestyle=":", linewidth=0.8)
+        ax.set_xlabel("surrogate hallucination rate (dotted: the paper's measured 0.42)")
+        ax.set_ylabel(f"{metric} (%)")
+        ax.set_ylim(-5, 105)
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=dpi, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def _sweep_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    rates = sorted({r["rate"] for r in rows})
+    keys = sorted({(r["method"], r["scenario"], r["density"]) for r in rows})
+    by = {(r["method"], r["scenario"], r["density"], r["rate"]): r for r in rows}
+    out = ["## Hallucination sweep", "",
+           "SR / CR in % by the surrogate's hallucination rate (each rate: its own hints, training runs of the "
+           "hint-reading methods and evaluation; methods that read no hints are the same checkpoints at every rate). "
+           "Eval artifacts: " + ", ".join(f"`{a}`" for a in sorted({r["artifact"] for r in rows})) + ".", ""]
+    out += _md_table(["method", "cell", *(f"rate {r:g}" for r in rates)], [
+        (m, f"{sc}, {d}", *((f"{_fmt(by[(m, sc, d, r)]['SR'], 1)} / {_fmt(by[(m, sc, d, r)]['CR'], 1)}"
+                             if (m, sc, d, r) in by else "-") for r in rates)) for m, sc, d in keys])
+    return [*out, ""]
+
+
 def _ci(row: dict[str, Any], m: str) -> str:
     return f"{_fmt(row[m], 1)} [{_fmt(row[m + '_lo'], 1)}, {_fmt(row[m + '_hi'], 1)}]"
 
@@ -290,7 +331,8 @@ def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profil
 
 def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rollout_table: list[dict[str, Any]],
               hints: Artifact | None, hint_table: list[dict[str, Any]], overall: dict[str, Any],
-              evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]]) -> str:
+              evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]],
+              swept: list[dict[str, Any]], main_rate: float | None) -> str:
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
@@ -300,7 +342,12 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
     out += _md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in stages.items()])
     out += [""]
     if evaluated:
+        if main_rate is not None:
+            out += [f"Tables 1-3 below are at the sweep's hallucination rate {main_rate:g} (stages ending in "
+                    f"`{rate_tag(main_rate)}`).", ""]
         out += _eval_markdown(evaluated, scm, profile)
+    if swept:
+        out += _sweep_markdown(swept)
     if kb is not None:
         s = kb.summary
         out += ["## Knowledge base", "", f"`{kb.id}`: {kb.table('passages').num_rows} passages, embedder "
@@ -344,8 +391,10 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
         out += ["- Tables 1-3, learning curves and return distributions: this profile runs no train/eval stages."]
     out += ["- The paper's published numbers side by side: they are not in this repository yet (each row names "
             "the paper row it reproduces).",
-            "- The hallucination sweep (surrogate hallucination rate 0 to 0.6) and the gen-hints top-up from a run's "
-            "misses: not stages of this runner yet.", ""]
+            "- The gen-hints top-up from a run's misses: not a stage of this runner yet."]
+    if not swept:
+        out += ["- The hallucination sweep: this profile has no `[sweep]` (see `pipelines/hallucination.toml`)."]
+    out += [""]
     return "\n".join(out)
 
 
@@ -361,7 +410,12 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
     hint_arts = [a for s, a in arts.items() if s.startswith("gen-hints")]
     hints_art = hint_arts[0] if hint_arts else None
     checkpoint_arts = [a for s, a in arts.items() if s.startswith("train/")]
-    eval_arts = [a for s, a in arts.items() if s.startswith("eval/")]
+    eval_rate = {name: rate for name, _, rate in profile.eval_stages()}
+    rates = profile.sweep.hallucination_rates
+    # Tables 1-3 at one rate: the profile's own surrogate rate, or the sweep rate closest to it
+    main = min(rates, key=lambda r: abs(r - profile.hints.surrogate.rate)) if rates else None
+    eval_arts = [a for s, a in arts.items() if s.startswith("eval/") and eval_rate.get(s) == main]
+    sweep_arts = [(eval_rate[s], a) for s, a in arts.items() if s.startswith("eval/") and rates]
     config = {"profile": profile.name, "description": profile.pipeline.description,
               "report": dataclasses.asdict(profile.report), "stages": list(stages)}
     spec = ArtifactSpec(kind=REPORT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION, config=config,
@@ -371,8 +425,13 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         rollout_table = rollout_rows(rollout_arts)
         hint_table, overall = hint_rows(rollout_arts, hints_art, profile.report.window_ms) if hints_art else ([], {})
         evaluated = eval_rows(eval_arts)
+        swept = [{**row, "rate": rate} for rate, art in sweep_arts for row in eval_rows([art])]
         scm = scm_rows(checkpoint_arts)
         figures: list[tuple[str, str]] = []
+        if swept:
+            _sweep_png(swept, writer.path("figures/hallucination_sweep.png"), profile.report.dpi)
+            figures.append(("figures/hallucination_sweep.png", "SR and CR against the surrogate's hallucination "
+                            "rate (bootstrap CIs)"))
         if checkpoint_arts:
             _curves_png(checkpoint_arts, writer.path("figures/learning_curves.png"), profile.report.dpi)
             figures.append(("figures/learning_curves.png", "learning curves: mean episode return per PPO update "
@@ -392,11 +451,11 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
             _weights_png(hints_art, writer.path("figures/hint_weights.png"), profile.report.dpi)
             figures.append(("figures/hint_weights.png", f"safety weights of {hints_art.id} by scenario class"))
         text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
-                         figures)
+                         figures, swept, main)
         writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
         writer.write_json(TABLES_FILE, _finite({"profile": profile.name, "stages": stages, "rollouts": rollout_table,
                                                 "hints": hint_table, "hints_overall": overall, "eval": evaluated,
-                                                "scm": scm}))
+                                                "scm": scm, "sweep": swept}))
         writer.set_summary({"profile": profile.name, "stages": len(stages), "figures": len(figures),
                             "methods": sorted({r["method"] for r in evaluated})})
 

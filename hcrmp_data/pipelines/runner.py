@@ -78,18 +78,14 @@ def plan(profile: Profile) -> list[tuple[str, int | None]]:
         if stage == "rollout":
             out.extend((f"rollout/{c.scenario}/{c.density}", c.episodes) for c in profile.rollout.cells())
         elif stage == "gen-hints":
-            out.extend((name, None) for name, _ in profile.hint_variants())
+            out.extend((v.stage, None) for v in profile.hint_variants())
         elif stage == "train":
-            out.extend((_train_name(t), t.steps) for t in profile.train.runs())
+            out.extend((name, t.steps) for name, t, _ in profile.train_runs())
         elif stage == "eval":
-            out.extend((f"eval/{sc}/{d}", None) for sc, d in profile.train.cells())
+            out.extend((name, None) for name, _, _ in profile.eval_stages())
         else:
             out.append((stage, None))
     return out
-
-
-def _train_name(config: Any) -> str:
-    return f"train/{config.method}/{config.scenario}/{config.density}/seed{config.seed}"
 
 
 def run_profile(home: str | Path, profile: Profile, progress: Progress | None = None) -> PipelineResult:
@@ -106,12 +102,13 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
     steps = plan(profile)
     result = PipelineResult(profile.name)
     cells = iter(profile.rollout.cells())
-    variants = dict(profile.hint_variants())
-    runs = {_train_name(t): t for t in profile.train.runs()}
+    variants = {v.stage: v for v in profile.hint_variants()}
+    runs = {name: (t, rate) for name, t, rate in profile.train_runs()}
+    evals = {name: (cell, rate) for name, cell, rate in profile.eval_stages()}
     kb_id: str | None = None
     rollouts: list[str] = []  # in profile order
-    hints: dict[bool, str] = {}  # retrieval setting -> hints artifact id
-    checkpoints: dict[tuple[str, str], list[str]] = {}
+    hints: dict[tuple[bool, float | None], str] = {}  # (retrieval, sweep rate) -> hints artifact id
+    checkpoints: dict[tuple[str, str], list[tuple[str, float | None]]] = {}  # cell -> (id, rate or None)
     for index, (stage, items) in enumerate(steps, start=1):
         tick = progress.start(index, len(steps), stage, items)
         t0 = time.perf_counter()
@@ -124,22 +121,22 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
             artifact, created = rolled.artifact, rolled.created
             rollouts.append(artifact.id)
         elif stage.startswith("gen-hints"):
-            config = variants[stage]
-            generated = gen_hints(home, config, conditions=rollouts, kb=kb_id, progress=tick)
+            variant = variants[stage]
+            generated = gen_hints(home, variant.config, conditions=rollouts, kb=kb_id, progress=tick)
             artifact, created = generated.artifact, generated.created
-            hints[config.retrieval] = artifact.id
+            hints[(variant.config.retrieval, variant.rate)] = artifact.id
         elif stage.startswith("train/"):
-            train = runs[stage]
+            train, rate = runs[stage]
             method = get_method(train.method)
-            ref = hints[method.retrieval is not False] if method.needs_hints else None
+            ref = hints[(method.retrieval is not False, rate)] if method.needs_hints else None
             trained = train_checkpoint(home, train, ref, workers=profile.train.workers,
                                        progress=_steps_tick(tick) if tick else None)
             artifact, created = trained.artifact, trained.created
-            checkpoints.setdefault((train.scenario, train.density), []).append(artifact.id)
+            checkpoints.setdefault((train.scenario, train.density), []).append((artifact.id, rate))
         elif stage.startswith("eval/"):
-            _, scenario, density = stage.split("/")
-            evaluated = evaluate_checkpoints(home, checkpoints[(scenario, density)], profile.eval.config(),
-                                             workers=profile.eval.workers)
+            cell, rate = evals[stage]
+            refs = [aid for aid, r in checkpoints[cell] if r is None or r == rate]  # rate-free baselines in each
+            evaluated = evaluate_checkpoints(home, refs, profile.eval.config(), workers=profile.eval.workers)
             artifact, created = evaluated.artifact, evaluated.created
         elif stage == "report":
             artifact, created = build_report(home, profile, result.artifacts)

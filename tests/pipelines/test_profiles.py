@@ -80,3 +80,21 @@ def test_cells_and_relative_corpus(tmp_path: Path) -> None:
         load_profile(str(tmp_path / "missing.toml"))
     with pytest.raises(ConfigError, match="profiles are: .*micro"):
         load_profile("no-such-profile")
+
+
+def test_hallucination_sweep_plan(tmp_path: Path) -> None:
+    text = ('[pipeline]\nname = "t"\nstages = ["rollout", "gen-hints", "train", "eval", "report"]\n'
+            '[rollout]\nscenarios = ["trilemma"]\ndensities = ["medium"]\n'
+            '[train]\nmethods = ["ppo", "hcrmp-no-csa"]\n[sweep]\nhallucination_rates = [0.0, 0.42]\n')
+    profile, _ = load_profile(_write(tmp_path, text))
+    assert [s for s, _ in plan(profile)] == [
+        "rollout/trilemma/medium", "gen-hints/rate-0", "gen-hints/no-retrieval/rate-0", "gen-hints/rate-0.42",
+        "gen-hints/no-retrieval/rate-0.42", "train/ppo/trilemma/medium/seed0",
+        "train/hcrmp-no-csa/trilemma/medium/seed0/rate-0", "train/hcrmp-no-csa/trilemma/medium/seed0/rate-0.42",
+        "eval/trilemma/medium/rate-0", "eval/trilemma/medium/rate-0.42", "report"]
+    rates = {v.stage: v.config.surrogate.rate for v in profile.hint_variants()}
+    assert rates["gen-hints/rate-0.42"] == 0.42 and rates["gen-hints/no-retrieval/rate-0"] == 0.0
+    with pytest.raises(ConfigError, match="not a probability"):
+        load_profile(_write(tmp_path, text.replace("0.42]", "1.5]")))
+    with pytest.raises(ConfigError, match="only the surrogate backend"):
+        load_profile(_write(tmp_path, text + '[hints]\nbackend = "openai"\n'))

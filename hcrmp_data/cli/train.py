@@ -33,7 +33,7 @@ def _artifact_document(result: Any, **extra: Any) -> dict[str, Any]:
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Env processes simulating at once (default: all envs); the result never depends on it.")
 @click.option("--iterations", type=click.IntRange(min=0), default=None,
-              help="llm-reward reflection rounds (only 0 is available: docs/rl.md).")
+              help="llm-reward reflection rounds: outcomes fed back into revised hints versions (0).")
 @config_options(TrainConfig, section="train")
 @json_option
 @click.pass_obj
@@ -68,10 +68,14 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
         hints = None
     _, _, ppo, _ = train_spec(ctx.home, config, hints)
     recent: list[float] = []
-    with tqdm(total=ppo.n_updates * ppo.batch_size, desc=f"train {config.method}", unit="step", disable=None,
-              leave=False, file=sys.stderr) as bar:
+    rounds = config.iterations + 1
+    base = [0]  # env steps of finished reflection rounds
+    with tqdm(total=rounds * ppo.n_updates * ppo.batch_size, desc=f"train {config.method}", unit="step",
+              disable=None, leave=False, file=sys.stderr) as bar:
 
         def progress(row: Any, shares: dict[str, float]) -> None:
+            if row.update == 1 and bar.n > base[0]:
+                base[0] = bar.n
             if row.mean_return == row.mean_return:
                 recent.append(row.mean_return)
             post = {"steps/s": f"{row.steps_per_s:.0f}",
@@ -79,7 +83,7 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
             if shares:
                 post["delivered"] = f"{shares.get('hint_delivered', 0.0):.2f}"
             bar.set_postfix(post)
-            bar.update(row.env_steps - bar.n)
+            bar.update(base[0] + row.env_steps - bar.n)
 
         result = train_checkpoint(ctx.home, config, hints, workers=workers, progress=progress)
     if as_json:

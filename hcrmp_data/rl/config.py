@@ -42,7 +42,7 @@ class TrainConfig:
     seed: int = 0  # --seed: the run seed (training episode seeds, init, sampling, SCM draws)
     hint_period: int = 10  # control steps between hints (10 x 0.1 s = the paper's 1 s)
     max_agents: int = 10  # observation slots of the env
-    iterations: int = 0  # llm-reward reflection rounds (see docs/rl.md: not available yet)
+    iterations: int = 0  # llm-reward reflection rounds: K revised hints versions, K + 1 trainings (docs/rl.md)
     semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
     scm: dict[str, Any] = field(default_factory=dict)  # overrides of hints.cache.CacheConfig

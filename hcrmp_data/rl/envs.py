@@ -126,6 +126,7 @@ class HintEnv(gym.Wrapper):
         self._table: Any = None
         self._source: HintSource | None = None
         self._drained: list[pa.Table] = []  # finished per-episode caches' lookups (evaluation)
+        self._outcomes: dict[str, int] = {}  # episode outcomes since the last drain_outcomes
         self._taken = 0  # rows of the live cache's log already drained
         self._episodes = rng(spec.run_seed, "episodes", spec.index)
         self._local_episode = -1
@@ -178,6 +179,9 @@ class HintEnv(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._t += 1
         self._local_steps += 1
+        if terminated or truncated:
+            outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))
+            self._outcomes[outcome] = self._outcomes.get(outcome, 0) + 1
         if self.method.reward == "hint":
             rewards = info["rewards"]
             info["env_reward"] = reward  # the env's own scalar, what evaluation reports for every method
@@ -246,6 +250,11 @@ class HintEnv(gym.Wrapper):
             if rest.num_rows:
                 self._drained.append(rest)
             self._source = None
+
+    def drain_outcomes(self) -> dict[str, int]:
+        """Episode outcomes (success, collision, off_road, timeout) counted since the last call."""
+        out, self._outcomes = self._outcomes, {}
+        return out
 
     def drain_lookups(self) -> pa.Table | None:
         """The lookups logged since the last call (schema ``hints.schemas.LOOKUPS``), or None."""

@@ -62,6 +62,7 @@ EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training se
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
                    "miss->fallback": "hint_missed", "bank_empty->default": "hint_default"}
 TRAIN_COMMAND = "hcrmp-data train"
+EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")
 
 
 @dataclass(frozen=True)
@@ -122,12 +123,6 @@ def train_spec(home: str | Path, config: TrainConfig, hints: str | None) -> tupl
     method = get_method(config.method)
     if config.iterations and method.name != "llm-reward":
         raise ConfigError(f"--iterations is an llm-reward option; --method {method.name} has no reflection rounds")
-    if config.iterations:
-        raise ConfigError(
-            f"--iterations {config.iterations}: reflection rounds need a backend that revises reward weights "
-            "from training statistics, and gen-hints has none yet; only --iterations 0 (the paper's "
-            "'AutoReward (iter=0)' row) runs (docs/rl.md, Methods)"
-        )
     store = Store(home)
     hints_artifact = None
     inputs: tuple[str, ...] = ()
@@ -160,6 +155,8 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
     from hcrmp_data.rl.envs import EnvSpec
     from hcrmp_data.store import Store
 
+    if config.iterations:
+        return _reflection_rounds(home, config, hints, workers, progress)
     spec, method, ppo, hints_artifact = train_spec(home, config, hints)
     store = Store(home)
     home_str = str(store.home)
@@ -174,7 +171,7 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
         policy_done = (writer.dir / "policy" / "checkpoint.json").is_file()
         if not policy_done:
             start_update = _completed_updates(last)
-            for part in run_dir.glob("lookups-*.parquet"):
+            for part in [*run_dir.glob("lookups-*.parquet"), *run_dir.glob("outcomes-*.json")]:
                 if int(part.stem.split("-")[1]) > start_update:
                     part.unlink()
             specs = [EnvSpec(method.name, config.scenario, config.density, config.seed, index=i, n_envs=ppo.n_envs,
@@ -204,6 +201,81 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
     return StageResult(artifact, created, dict(artifact.summary))
 
 
+REFLECTION_RULE = "outcome-multiplicative/1"
+REFLECTION_RATE = 1.0  # w_i <- w_i * (1 + rate * feedback_i), renormalised
+
+
+def reflect_weights(weights: np.ndarray, outcomes: dict[str, int]) -> tuple[np.ndarray, dict[str, float]]:
+    """The surrogate reflection step: revise reward weights ``[N, 3]`` from training outcomes.
+
+    Feedback per component: safety gets the share of episodes that ended in a collision or off the
+    road, efficiency the share that timed out, comfort nothing; each weight grows by
+    ``1 + REFLECTION_RATE * feedback`` and the rows are renormalised onto the simplex. A run that
+    crashes a lot weighs safety up, one that dawdles weighs efficiency up; a successful one keeps
+    its weights.
+    """
+    n = max(sum(outcomes.values()), 1)
+    feedback = {"safety": (outcomes.get("collision", 0) + outcomes.get("off_road", 0)) / n,
+                "efficiency": outcomes.get("timeout", 0) / n, "comfort": 0.0}
+    g = np.array([feedback[c] for c in COMPONENTS])
+    w = np.asarray(weights, np.float64) * (1.0 + REFLECTION_RATE * g)
+    return w / w.sum(axis=1, keepdims=True), feedback
+
+
+def reflect_hints(home: str | Path, hints: Artifact, checkpoint: Artifact, round_: int) -> Artifact:
+    """A new hints version: ``hints`` with every parsed hint's weights revised from ``checkpoint``'s outcomes.
+
+    Its inputs are the old hints, the checkpoint whose statistics were fed back, and the KB, so the
+    lineage of every round is in the store; the rows are otherwise unchanged (raw weights included).
+    """
+    import pyarrow as pa
+
+    import hcrmp_data.hints.schemas  # noqa: F401  (the hints table schema checks the rows)
+    from hcrmp_data.store import ArtifactSpec, Store
+
+    outcomes = dict(checkpoint.summary.get("outcomes") or {})
+    table = hints.table("hints")
+    parsed = np.asarray(table.column("parsed").to_pylist(), dtype=bool)
+    old = np.array([[np.nan if v is None else v for v in table.column(c).to_pylist()] for c in COMPONENTS]).T
+    new, feedback = reflect_weights(np.where(parsed[:, None], old, 1.0), outcomes)
+    for j, c in enumerate(COMPONENTS):
+        values = [float(new[i, j]) if parsed[i] else None for i in range(len(parsed))]
+        table = table.set_column(table.schema.get_field_index(c), c, pa.array(values, pa.float64()))
+    reflection = {"round": round_, "rule": REFLECTION_RULE, "rate": REFLECTION_RATE, "of": hints.id,
+                  "checkpoint": checkpoint.id, "outcomes": outcomes, "feedback": feedback}
+    config = {**hints.config, "reflection": reflection}
+    inputs = (hints.id, checkpoint.id, *(i for i in hints.inputs if i.startswith("kb-")))
+    spec = ArtifactSpec(kind="hints", format_version=HINTS_FORMAT, impl_version=1, config=config, inputs=inputs,
+                        determinism="platform")
+
+    def fill(writer: Any) -> None:
+        writer.write_table("hints", table, sort_by=[("prompt_hash", "ascending"), ("sample", "ascending")])
+        writer.set_summary({**dict(hints.summary), "reflection": reflection})
+
+    artifact, _ = Store(home).build(spec, fill)
+    return artifact
+
+
+def _reflection_rounds(home: str | Path, config: TrainConfig, hints: str | None, workers: int | None,
+                       progress: Callable[[CurveRow, dict[str, float]], None] | None) -> StageResult:
+    """llm-reward --iterations K: train, feed the outcomes back, train on the revised hints; K times."""
+    from hcrmp_data.store import Store
+
+    store = Store(home)
+    one_round = dataclasses.replace(config, iterations=0)
+    rounds: list[dict[str, Any]] = []
+    ref = hints
+    for r in range(config.iterations + 1):
+        result = train_checkpoint(home, one_round, ref, workers=workers, progress=progress)
+        rounds.append({"round": r, "hints": result.summary.get("hints"), "checkpoint": result.artifact.id,
+                       "outcomes": result.summary.get("outcomes")})
+        if r < config.iterations:
+            revised = reflect_hints(home, open_hints(store, str(ref), get_method(config.method)), result.artifact,
+                                    r + 1)
+            ref = revised.id
+    return StageResult(result.artifact, result.created, {**result.summary, "rounds": rounds})
+
+
 def _run_training(ppo: PPOConfig, specs: Sequence[Any], method_name: str, semantic: str | None,
                   workers: int | None, run_dir: Path, resume: bool, *, in_process: bool,
                   report: Callable[[CurveRow, dict[str, float]], None]) -> None:
@@ -219,6 +291,13 @@ def _run_training(ppo: PPOConfig, specs: Sequence[Any], method_name: str, semant
         return holder["envs"]
 
     def on_update(row: CurveRow) -> None:
+        counts: dict[str, int] = {}
+        for env_counts in holder["envs"].call("drain_outcomes"):
+            for k, v in env_counts.items():
+                counts[k] = counts.get(k, 0) + v
+        part = run_dir / f"outcomes-{row.update:06d}.json"
+        part.with_suffix(".partial").write_text(json.dumps(counts, sort_keys=True))
+        part.with_suffix(".partial").rename(part)
         report(row, _drain(holder["envs"], run_dir, row.update) if method.needs_hints else {})
 
     train(ppo, env_fns(specs), weight_fn=_hint_weights if method.weights == "hint" else None,
@@ -333,6 +412,8 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
     rows = [dict(r) for r in ckpt.progress["curve"]]
     parts = {int(p.stem.split("-")[1]): p for p in run_dir.glob("lookups-*.parquet")} if run_dir.exists() else {}
     per_update = {u: _shares(pq.read_table(p)) for u, p in sorted(parts.items())}
+    outcome_parts = {int(p.stem.split("-")[1]): json.loads(p.read_text())
+                     for p in run_dir.glob("outcomes-*.json")} if run_dir.exists() else {}
     flat = []
     for r in rows:
         out: dict[str, Any] = {}
@@ -345,6 +426,9 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
                 out[key] = value
         shares = per_update.get(int(r["update"]), {})
         out.update({c: float(shares.get(c, math.nan)) for c in OUTCOME_COLUMNS.values()})
+        ended = outcome_parts.get(int(r["update"]), {})
+        n_ended = sum(ended.values())
+        out.update({f"share_{o}": (ended.get(o, 0) / n_ended if n_ended else math.nan) for o in EPISODE_OUTCOMES})
         flat.append(out)
     curve = pa.Table.from_pylist(flat)
     if not writer.has_table("curve"):
@@ -372,6 +456,7 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
         "steps_per_s": float(np.mean(timings["steps_per_s"])) if timings.get("steps_per_s") else None,
         "wall_s": timings.get("wall_s"),
         "hints": hints_artifact.id if hints_artifact is not None else None,
+        "outcomes": {o: sum(p.get(o, 0) for p in outcome_parts.values()) for o in EPISODE_OUTCOMES},
         "tensorboard": _tensorboard(tensorboard_dir, flat),
     }
     if method.needs_hints and lookups_total:

@@ -133,8 +133,8 @@ def test_bad_inputs_are_one_line_errors(base: dict[str, Any], tmp_path: Path,
                                         *TINY)
     assert "hcrmp-no-csa" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", base["plain"], *TINY)
     assert "--hints" in error_of(home, capsys, "train", "--method", "hcrmp", *TINY)
-    assert "iterations" in error_of(home, capsys, "train", "--method", "llm-reward", "--hints", base["hints"],
-                                    "--iterations", "5", *TINY)
+    assert "llm-reward option" in error_of(home, capsys, "train", "--method", "hcrmp", "--hints", base["hints"],
+                                           "--iterations", "5", *TINY)
     assert "--workers 3" in error_of(home, capsys, "train", "--method", "ppo", *TINY, "--workers", "3")
     future, _ = Store(home).build(ArtifactSpec(kind="hints", format_version=2, impl_version=1, config={"v": 2}),
                                   lambda w: w.write_json("x.json", {}))
@@ -192,3 +192,18 @@ def test_one_env_methods_and_two_seed_eval(trained: dict[str, Any], base: dict[s
     rows = {r["method"]: r for r in ev["metrics"]}
     assert rows["curriculum-ppo"]["seeds"] == 2 and rows["curriculum-ppo"]["ci"] == "seeds+episodes"
     assert rows["hcrmp"]["ci"] == "episodes" and rows["hcrmp"]["paper_row"] == "HCRMP"
+
+
+def test_llm_reward_reflection_rounds_version_the_hints(base: dict[str, Any], tmp_path: Path) -> None:
+    from hcrmp_data.store import open_artifact
+
+    home = copy_home(base, tmp_path / "g")
+    args = with_option(with_option(TINY, "--envs", "1"), "--steps", "64")
+    doc = invoke(home, "train", "--method", "llm-reward", "--hints", base["hints"], "--iterations", "1", *args)
+    rounds = doc["summary"]["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and rounds[0]["hints"] == base["hints"]
+    revised = open_artifact(rounds[1]["hints"], home)
+    assert revised.kind == "hints" and revised.inputs[:2] == (base["hints"], rounds[0]["checkpoint"])
+    assert revised.config["reflection"]["round"] == 1 and doc["artifact"] == rounds[1]["checkpoint"]
+    final = open_artifact(doc["artifact"], home)
+    assert final.inputs[0] == revised.id  # the last round trained on the revised version

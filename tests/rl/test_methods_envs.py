@@ -240,3 +240,16 @@ def test_fast_collection_path_is_bitwise_the_distribution_path() -> None:
         torch.manual_seed(0)
         x2, logp2 = model.act(frames)
     assert torch.equal(x, x2) and torch.equal(logp, logp2)
+
+
+def test_reflection_rule_moves_weight_to_what_failed() -> None:
+    from hcrmp_data.rl.stage import reflect_weights
+
+    w = np.array([[0.4, 0.4, 0.2]])
+    crashed, fb = reflect_weights(w, {"collision": 3, "off_road": 1, "success": 0, "timeout": 0})
+    assert fb == {"safety": 1.0, "efficiency": 0.0, "comfort": 0.0}
+    assert crashed[0, 0] > 0.4 and np.isclose(crashed.sum(), 1.0)
+    slow, _ = reflect_weights(w, {"timeout": 2, "success": 2})
+    assert slow[0, 1] > 0.4 > slow[0, 0]
+    same, _ = reflect_weights(w, {"success": 5})
+    np.testing.assert_allclose(same, w)

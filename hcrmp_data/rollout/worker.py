@@ -7,7 +7,6 @@ episode's rows do not depend on which worker ran it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -79,39 +78,8 @@ def pin_env_threads(n: int = 1) -> None:
 
 
 def frame_agents(env: Any) -> dict[str, Any]:
-    """Ids, kinds, boxes, speeds and visibility of every agent the env read for its last observation.
-
-    The env keeps boxes, kinds and visibility of its last frame; ids and speeds come from the same
-    SUMO subscription (unchanged until the next simulation step), then the parked cars of the window
-    the env read (sorted by x), then the pedestrian, in the env's own order.
-    """
-    env = env.unwrapped
-    if hasattr(env, "agent_snapshot"):  # the env's own account, when it has one
-        return env.agent_snapshot()
-    from hcrmp_data.sim import observation
-
-    frame = env._last_frame
-    boxes, kinds, visible = frame["boxes"], frame["kinds"], frame["visible"]
-    n = len(boxes)
-    sumo = env._session.agents()
-    ids = list(sumo.ids)
-    speeds = list(np.hypot(sumo.vel[:, 0], sumo.vel[:, 1])) if len(ids) else []
-    parked = env._parked
-    if len(parked):
-        window = observation.SENSOR_RANGE + 5.0
-        lo, hi = np.searchsorted(parked[:, 0], (env.ego.x - window, env.ego.x + window))
-        ids += [f"parked.{i}" for i in range(lo, hi)]
-        speeds += [0.0] * (hi - lo)
-    if env._ped_xy is not None:
-        ids.append("pedestrian")
-        ped = env.plan.pedestrian
-        walking = env._ped_start is not None and env._ped_xy[1] < ped.y_end
-        speeds.append(ped.speed if walking else 0.0)
-    if len(ids) != n:  # the env changed its frame layout: keep the rows, without ids and speeds
-        ids = [f"agent.{i}" for i in range(n)]
-        speeds = [math.nan] * n
-    return {"ids": ids, "kinds": kinds, "boxes": boxes, "speeds": np.asarray(speeds, dtype=np.float64),
-            "visible": visible}
+    """Ids, kinds, boxes, speeds and visibility of every agent the env read for its last observation."""
+    return env.unwrapped.agent_snapshot()
 
 
 def run_job(job: RolloutJob) -> dict[str, Any]:

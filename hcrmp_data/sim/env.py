@@ -373,11 +373,6 @@ class HcrmpDrivingEnv(gym.Env):
         return {"ids": ids, "kinds": frame["kinds"], "boxes": frame["boxes"], "speeds": np.hypot(vel[:, 0], vel[:, 1]),
                 "visible": frame["visible"]}
 
-    @property
-    def _parked(self) -> np.ndarray:
-        """Parked-car boxes [N, 5] (read by rollouts written before ``agent_snapshot`` existed)."""
-        return np.array([r[:5] for r in self._parked_rows], dtype=np.float64).reshape(-1, 5)
-
     def pedestrian_position(self) -> tuple[float, float] | None:
         """Where the scripted pedestrian is (None before the episode has one)."""
         return self._ped_xy

@@ -327,6 +327,10 @@ class SemanticReward(gym.vector.VectorWrapper):
     def autoreset_mode(self) -> Any:
         return self.env.autoreset_mode
 
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Forwarded to the wrapped vector env (Gymnasium's VectorWrapper does not)."""
+        return self.env.call(name, *args, **kwargs)
+
     def semantic(self, key: int) -> float:
         """The semantic reward of a condition key (cached)."""
         key = int(key)

@@ -180,26 +180,28 @@ def scm_rows(checkpoints: Sequence[Artifact]) -> list[dict[str, Any]]:
     return rows
 
 
-def _curves_png(checkpoints: Sequence[Artifact], path: Path, dpi: int) -> None:
-    """Mean episode return per update against env steps, one line per checkpoint, one panel per cell."""
+def _curves_png(checkpoints: Sequence[tuple[str, Artifact]], path: Path, dpi: int) -> None:
+    """Mean episode return per update against env steps, one line per checkpoint (by stage), one panel per cell."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cells = sorted({(a.config["scenario"], a.config["density"]) for a in checkpoints})
+    cells = sorted({(a.config["scenario"], a.config["density"]) for _, a in checkpoints})
     fig, axes = plt.subplots(1, len(cells), figsize=(5.5 * len(cells), 3.6), constrained_layout=True, squeeze=False)
-    methods = sorted({a.config["method"] for a in checkpoints})
+    methods = sorted({a.config["method"] for _, a in checkpoints})
     colors = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
     for ax, (scenario, density) in zip(axes[0], cells, strict=True):
-        for artifact in checkpoints:
+        for stage, artifact in checkpoints:
             if (artifact.config["scenario"], artifact.config["density"]) != (scenario, density):
                 continue
+            parts = stage.split("/")  # train/<method>/<scenario>/<density>/seed<N>[/rate-R]
+            label = "/".join([parts[1], *parts[4:]])
             curve = artifact.table("curve", columns=["env_steps", "mean_return"]).to_pylist()
             xs = [r["env_steps"] for r in curve if r["mean_return"] is not None and math.isfinite(r["mean_return"])]
             ys = [r["mean_return"] for r in curve if r["mean_return"] is not None and math.isfinite(r["mean_return"])]
             ax.plot(xs, ys, marker="o", markersize=2, color=colors[artifact.config["method"]],
-                    label=f"{artifact.config['method']} s{artifact.config['seed']}")
+                    label=label)
         ax.set_title(f"{scenario}, {density}", fontsize=9)
         ax.set_xlabel("env steps")
         ax.set_ylabel("mean episode return")
@@ -409,7 +411,8 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
     rollout_arts = [a for s, a in arts.items() if s.startswith("rollout/")]
     hint_arts = [a for s, a in arts.items() if s.startswith("gen-hints")]
     hints_art = hint_arts[0] if hint_arts else None
-    checkpoint_arts = [a for s, a in arts.items() if s.startswith("train/")]
+    checkpoint_stages = [(s, a) for s, a in arts.items() if s.startswith("train/")]
+    checkpoint_arts = [a for _, a in checkpoint_stages]
     eval_rate = {name: rate for name, _, rate in profile.eval_stages()}
     rates = profile.sweep.hallucination_rates
     # Tables 1-3 at one rate: the profile's own surrogate rate, or the sweep rate closest to it
@@ -433,7 +436,7 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
             figures.append(("figures/hallucination_sweep.png", "SR and CR against the surrogate's hallucination "
                             "rate (bootstrap CIs)"))
         if checkpoint_arts:
-            _curves_png(checkpoint_arts, writer.path("figures/learning_curves.png"), profile.report.dpi)
+            _curves_png(checkpoint_stages, writer.path("figures/learning_curves.png"), profile.report.dpi)
             figures.append(("figures/learning_curves.png", "learning curves: mean episode return per PPO update "
                             "(from each checkpoint's curve table)"))
         if eval_arts:

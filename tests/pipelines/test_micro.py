@@ -107,14 +107,10 @@ def test_rerun_skips_every_finished_stage(micro: Run) -> None:
 
 def test_verify_passes_after_repro(micro: Run) -> None:
     result = CliRunner().invoke(cli, ["--home", str(micro.home), "verify", str(micro.home), "--json"])
-    doc = json.loads(result.stdout)
-    nested = [f for f in doc["failures"] if f.startswith("policy: manifest.json:") and "/policy/manifest.json" in f]
-    if nested and len(nested) == len(doc["failures"]):
-        # store.verify's directory scan takes each checkpoint's own policy/manifest.json (the PPO checkpoint
-        # directory inside the artifact) for an artifact; the checkpoint artifacts themselves verify.
-        pytest.xfail("verify ROOT reads checkpoint-*/policy/manifest.json as an artifact (store/rl layout clash)")
     assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
     assert doc["ok"] is True and doc["checked"] == len(micro.doc["artifacts"])
+    assert all(a["ok"] and not a["warnings"] for a in doc["artifacts"]), [a for a in doc["artifacts"] if a["warnings"]]
 
 
 TINY = """

@@ -20,6 +20,9 @@ from hcrmp_data.pipelines import load_profile, plan
 from hcrmp_data.store import Store, open_artifact
 
 ROOT = Path(__file__).resolve().parents[2]
+LOCK = ROOT / "pipelines" / "micro.lock"
+REGENERATE = ("H=$(mktemp -d) && hcrmp-data --home $H repro --profile micro && "
+              "hcrmp-data --home $H verify $H --write-lock pipelines/micro.lock")
 
 
 @dataclass(frozen=True)
@@ -127,6 +130,21 @@ episodes = 2
 [report]
 renders = 0
 """
+
+
+def test_micro_reproduces_its_lock(micro: Run) -> None:
+    """pipelines/micro.lock pins every micro artifact's id and hashes: a fresh run must give the same bytes
+    (platform-class artifacts built on another platform key are accepted as platform-differs)."""
+    result = CliRunner().invoke(cli, ["--home", str(micro.home), "verify", str(micro.home), "--lock", str(LOCK),
+                                      "--json"])
+    doc = json.loads(result.stdout)
+    lock = doc.get("lock", {})
+    assert result.exit_code == 0 and doc["ok"], (
+        f"micro no longer reproduces {LOCK.name}: {doc['failures'][:3]}; if a stage changed its output on purpose, "
+        f"regenerate the lock: {REGENERATE}")
+    assert not lock["missing"] and not lock["unlocked"] and not lock["mismatch"]
+    assert len(lock["match"]["exact"]) + len(lock["match"]["platform"]) + len(lock["platform_differs"]) == len(
+        micro.doc["artifacts"])
 
 
 def test_killed_run_resumes_to_the_same_artifacts(tmp_path: Path) -> None:

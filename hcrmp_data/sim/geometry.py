@@ -55,7 +55,7 @@ def box_corners(boxes: np.ndarray) -> np.ndarray:
 
 
 _CORNER_SIGNS = np.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
-_SIGHT_POINTS = np.array([[0.0, 0.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+_SIGHT_POINTS_C = np.array([0.0, 1.0 + 1.0j, -1.0 + 1.0j, -1.0 - 1.0j, 1.0 - 1.0j])  # centre, corners
 
 
 def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.ndarray,
@@ -75,15 +75,15 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
     if len(occluders) == 0:
         return np.ones(n, dtype=bool)
     # complex numbers x + iy: a rotation is one multiplication, which halves the array operations
-    rot_t = np.exp(1j * targets[:, 2])[:, None]
-    offsets = targets[:, 3:4] * _SIGHT_POINTS[:, 0] + 1j * (targets[:, 4:5] * _SIGHT_POINTS[:, 1])
     eye_c = complex(eye[0], eye[1])
-    sight = ((targets[:, 0] + 1j * targets[:, 1] - eye_c)[:, None] + rot_t * offsets)[..., None]  # [T, 5, 1]
+    centre_t = targets[:, 0] - eye[0] + 1j * (targets[:, 1] - eye[1])
+    sight = (centre_t[:, None] + np.exp(1j * targets[:, 2])[:, None]
+             * (targets[:, 3:4] * _SIGHT_POINTS_C.real + 1j * (targets[:, 4:5] * _SIGHT_POINTS_C.imag)))
     unrot = np.exp(-1j * occluders[:, 2])
-    hl = np.maximum(occluders[:, 3] - 0.05, 0.0)
-    hw = np.maximum(occluders[:, 4] - 0.05, 0.0)
+    half_size = occluders[:, 3:5].T - 0.05  # shrunk so that a grazing line does not count
+    hl, hw = half_size[0], half_size[1]
     eye_o = (eye_c - (occluders[:, 0] + 1j * occluders[:, 1])) * unrot  # the eye in each occluder's frame
-    half = sight * (0.5 * unrot)  # the segment's half-vector in each occluder's frame, [T, 5, O]
+    half = sight[..., None] * (0.5 * unrot)  # the segment's half-vector in each occluder's frame, [T, 5, O]
     mid = eye_o + half
     ahx = np.abs(half.real)
     ahy = np.abs(half.imag)

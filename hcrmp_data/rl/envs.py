@@ -297,7 +297,12 @@ def make_learner_env(spec: EnvSpec) -> gym.Env:
 
     pin_env_threads(1)
     density = spec.density if spec.density != "mixed" else "medium"
-    return HintEnv(make_env(spec.scenario, density, max_agents=spec.max_agents), spec)
+    kwargs: dict[str, Any] = {"max_agents": spec.max_agents}
+    if spec.home is not None:  # SUMO's messages go under the run's --home, as every stage's do
+        from hcrmp_data.paths import logs_dir, resolve_home
+
+        kwargs["log_dir"] = str(logs_dir(resolve_home(spec.home)))
+    return HintEnv(make_env(spec.scenario, density, **kwargs), spec)
 
 
 def env_fns(specs: Sequence[EnvSpec]) -> list[Callable[[], gym.Env]]:

@@ -96,6 +96,7 @@ def test_train_json_and_artifact_contents(trained: dict[str, Any], base: dict[st
     shares = trained["summary"]["scm"]["shares"]
     assert sum(shares.values()) == pytest.approx(1.0)
     assert "not installed" in trained["summary"]["tensorboard"]
+    assert list((trained["home"] / "logs").glob("sumo-*.log"))  # SUMO's messages went under --home
     misses = art.table("misses")
     assert set(misses.column_names) >= {"condition_json", "count"}
     topped = invoke(trained["home"], "gen-hints", "--top-up", trained["artifact"], "--samples", "2")

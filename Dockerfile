@@ -2,7 +2,7 @@
 #
 #   docker build -t hcrmp-data .
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data
-#   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data repro --profile smoke
+#   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data drive --episodes 10
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data verify /results
 #
 # torch comes from the CPU wheel index (about 200 MB, not a multi-GB CUDA build), pinned by
@@ -56,4 +56,4 @@ VOLUME ["/results"]
 USER 1000:1000
 
 # The README's main job (Makefile target `repro`); tests/docker checks the two agree.
-CMD ["hcrmp-data", "drive", "--policy", "scripted", "--scenario", "all", "--density", "all", "--episodes", "10"]
+CMD ["hcrmp-data", "repro", "--profile", "smoke"]

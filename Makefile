@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: repro test lint bench networks clean
+.PHONY: repro drive test lint bench networks clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -16,7 +16,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
-repro: $(STAMP)  ## the main job: scripted driver over every scenario and density, metrics table
+repro: $(STAMP)  ## the main job: the smoke reproduction (every stage and method, small budgets) and its report
+	$(BIN)/hcrmp-data repro --profile smoke
+
+drive: $(STAMP)  ## the scripted driver over every scenario and density: the metrics table
 	$(BIN)/hcrmp-data drive --policy scripted --scenario all --density all --episodes 10
 
 test: $(STAMP)  ## the test suite (what CI runs)

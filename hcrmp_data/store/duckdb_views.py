@@ -2,7 +2,8 @@
 
 Views (each has an ``artifact`` column naming the artifact a row comes from):
 
-    episodes, steps, agents, conditions   rollout artifacts' tables
+    episodes, steps                       rollout and evaluation artifacts' tables
+    agents, conditions                    rollout artifacts' tables
     hints                                 hints artifacts' ``hints`` table
     lookups                               every artifact's SCM ``lookups`` table (training/eval runs)
     kb                                    KB artifacts' ``passages`` table
@@ -26,17 +27,18 @@ from hcrmp_data.errors import HcrmpError
 if TYPE_CHECKING:
     import duckdb
 
-VIEWS: dict[str, tuple[str | None, str, str]] = {
-    "episodes": ("rollout", "episodes", "one row per rollout episode (seed, outcome, SR/CR/AS/TD/TS/SV/AV)"),
-    "steps": ("rollout", "steps", "one row per control step (ego state, observation, action, rewards)"),
-    "agents": ("rollout", "agents", "every other agent per step (id, type, pose, size, speed, visible)"),
-    "conditions": ("rollout", "conditions", "the condition at every hint period"),
-    "hints": ("hints", "hints", "K sampled hints per condition (status, ASR vectors, raw/anchored weights)"),
+VIEWS: dict[str, tuple[tuple[str, ...] | None, str, str]] = {
+    "episodes": (("rollout", "eval"), "episodes",
+                 "one row per rollout or evaluation episode (seed, outcome, SR/CR/AS/TD/TS/SV/AV; eval: method)"),
+    "steps": (("rollout", "eval"), "steps", "one row per control step (ego state, observation, action, rewards)"),
+    "agents": (("rollout",), "agents", "every other agent per step (id, type, pose, size, speed, visible)"),
+    "conditions": (("rollout",), "conditions", "the condition at every hint period"),
+    "hints": (("hints",), "hints", "K sampled hints per condition (status, ASR vectors, raw/anchored weights)"),
     "lookups": (None, "lookups", "every Semantic Cache lookup of a run (outcome, weights used)"),
-    "kb": ("kb", "passages", "the KB passages and their weight priors"),
+    "kb": (("kb",), "passages", "the KB passages and their weight priors"),
     "runs": (None, "", "one row per artifact (kind, created, inputs, config and summary as JSON)"),
 }
-"""view name -> (artifact kind or None for any, table name, description)."""
+"""view name -> (artifact kinds, or None for any, table name, description)."""
 
 ALLOWED_STATEMENTS = ("SELECT", "EXPLAIN")
 
@@ -105,7 +107,7 @@ def connect(home: str | os.PathLike[str] | None = None) -> duckdb.DuckDBPyConnec
             continue
         sources = []
         for a in artifacts:
-            if (kind is None or a.kind == kind) and table in a.tables:
+            if (kind is None or a.kind in kind) and table in a.tables:
                 sources.append((a.id, [str(p) for p in a.table_paths(table)]))
         con.execute(view_sql(name, sources))
     root = str(store.root.resolve())

@@ -173,3 +173,13 @@ def test_killed_run_resumes_to_the_same_artifacts(tmp_path: Path) -> None:
     for aid in resumed.doc["artifacts"].values():  # and, on this machine, the same content
         assert open_artifact(aid, home).manifest["content_hash"] == open_artifact(aid, clean.home).manifest[
             "content_hash"], aid
+
+
+def test_query_sees_evaluation_episodes_by_method(micro: Run) -> None:
+    from hcrmp_data.store.duckdb_views import run_query
+
+    result = run_query("SELECT method, count(*) AS n FROM episodes WHERE method IS NOT NULL GROUP BY 1 ORDER BY 1",
+                       micro.home)
+    profile, _ = load_profile("micro")
+    assert [row[0] for row in result.rows] == sorted(profile.train.methods)
+    assert all(row[1] > 0 for row in result.rows)

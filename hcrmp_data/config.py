@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -134,6 +135,17 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str,
                 raise ConfigError(f"--set {item!r}: {part!r} is not a table")
         node[parts[-1]] = value
     return result
+
+
+def finite_json(value: Any) -> Any:
+    """``value`` with NaN and infinities replaced by None, so that it serialises as valid JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    return value
 
 
 def canonical_json(data: Any) -> str:

@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 
 import click
 
-from hcrmp_data.config import apply_overrides, from_dict, load_toml
+from hcrmp_data.config import apply_overrides, finite_json, from_dict, load_toml
 
 T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
@@ -30,17 +30,7 @@ class Context:
 
 def emit_json(document: Any) -> None:
     """Print one JSON document on stdout (NaN/inf become null so the output stays valid JSON)."""
-    click.echo(json.dumps(_finite(document), indent=2, sort_keys=False))
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
+    click.echo(json.dumps(finite_json(document), indent=2, sort_keys=False))
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON document on stdout.")

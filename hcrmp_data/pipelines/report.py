@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hcrmp_data.config import finite_json
 from hcrmp_data.pipelines.config import Profile, rate_tag
 
 if TYPE_CHECKING:
@@ -31,16 +32,6 @@ WEIGHTS = ("safety", "efficiency", "comfort")
 SAFETY_CRITICAL = ("trilemma", "occluded_pedestrian")  # the paper's Table 2 conditions
 ABLATION = ("hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm")  # Table 3 rows (ours: + no-scm)
 SCM_OUTCOMES = ("delivered", "late->fallback", "invalid->fallback", "miss->fallback", "bank_empty->default")
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def _fmt(value: Any, digits: int = 2) -> str:
@@ -456,9 +447,9 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
                          figures, swept, main)
         writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
-        writer.write_json(TABLES_FILE, _finite({"profile": profile.name, "stages": stages, "rollouts": rollout_table,
-                                                "hints": hint_table, "hints_overall": overall, "eval": evaluated,
-                                                "scm": scm, "sweep": swept}))
+        tables = {"profile": profile.name, "stages": stages, "rollouts": rollout_table, "hints": hint_table,
+                  "hints_overall": overall, "eval": evaluated, "scm": scm, "sweep": swept}
+        writer.write_json(TABLES_FILE, finite_json(tables))
         writer.set_summary({"profile": profile.name, "stages": len(stages), "figures": len(figures),
                             "methods": sorted({r["method"] for r in evaluated})})
 

@@ -11,7 +11,7 @@ import math
 import tomllib
 import types
 import typing
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -135,6 +135,30 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str,
                 raise ConfigError(f"--set {item!r}: {part!r} is not a table")
         node[parts[-1]] = value
     return result
+
+
+def unknown_and_missing(given: Iterable[str], allowed: Sequence[str],
+                        required: Sequence[str] | None = None) -> tuple[str | None, str | None]:
+    """The first unknown key (alphabetically) and the first missing required key (in ``required`` order).
+
+    Every loader that rejects misspelled keys and demands required ones asks this, then phrases the error
+    for its own file or field; ``required`` defaults to all of ``allowed``.
+    """
+    given = set(given)
+    unknown = sorted(given - set(allowed))
+    missing = [k for k in (allowed if required is None else required) if k not in given]
+    return (unknown[0] if unknown else None), (missing[0] if missing else None)
+
+
+def deep_merge(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` updated by ``update``, tables merged key by key (neither input is modified)."""
+    merged = dict(base)
+    for key, value in update.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = deep_merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
 
 
 def finite_json(value: Any) -> Any:

@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 
 import click
 
-from hcrmp_data.config import apply_overrides, finite_json, from_dict, load_toml
+from hcrmp_data.config import apply_overrides, deep_merge, finite_json, from_dict, load_toml
 
 T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
@@ -62,22 +62,12 @@ def resolve_config(
             sources.append(f"{config_file} [{section}]")
         else:
             sources.append(str(config_file))
-        data = _deep_merge(data, loaded)
+        data = deep_merge(data, loaded)
     overrides = list(overrides)
     if overrides:
         data = apply_overrides(data, overrides)
         sources.append("--set")
     return from_dict(cls, data, where=" + ".join(sources) or "config")
-
-
-def _deep_merge(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
-    merged = dict(base)
-    for key, value in update.items():
-        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _deep_merge(merged[key], value)
-        else:
-            merged[key] = value
-    return merged
 
 
 def config_options(cls: type[Any], *, section: str | None = None) -> Callable[[F], F]:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hcrmp_data.config import canonical_json
+from hcrmp_data.config import canonical_json, unknown_and_missing
 from hcrmp_data.errors import HcrmpError
 
 SCENARIO_CLASSES: tuple[str, ...] = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
@@ -87,12 +87,11 @@ class Condition:
     @classmethod
     def from_fields(cls, fields: Mapping[str, int]) -> Condition:
         """Build from ``{field: bin}``; every field is required and unknown ones are errors."""
-        unknown = sorted(set(fields) - set(FIELD_NAMES))
+        unknown, missing = unknown_and_missing(fields, FIELD_NAMES)
         if unknown:
-            raise ConditionError(f"unknown condition field {unknown[0]!r}; fields are {', '.join(FIELD_NAMES)}")
-        missing = [n for n in FIELD_NAMES if n not in fields]
+            raise ConditionError(f"unknown condition field {unknown!r}; fields are {', '.join(FIELD_NAMES)}")
         if missing:
-            raise ConditionError(f"condition field {missing[0]!r} is missing")
+            raise ConditionError(f"condition field {missing!r} is missing")
         return cls(tuple(int(fields[n]) for n in FIELD_NAMES))
 
     @classmethod

@@ -19,6 +19,7 @@ from hcrmp_data.errors import ConfigError, HcrmpError
 from hcrmp_data.hints.conditions import Condition
 from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.hints.prompts import TEMPLATE_VERSION
+from hcrmp_data.store.result import StageResult
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -30,15 +31,6 @@ FORMAT_VERSION = 1  # the hints table of hints/schemas.py
 IMPL_VERSION = 2  # bump when this stage writes other rows for the same config and inputs (2: exact CSA projection)
 COMMAND = "hcrmp-data gen-hints"
 DEFAULT_WINDOW_MS = 1000.0  # the SCM delivery window, for the summary's late share
-
-
-@dataclass(frozen=True)
-class GenResult:
-    """The hints artifact, whether it is new, and its summary."""
-
-    artifact: Artifact
-    created: bool
-    summary: dict[str, Any]
 
 
 @dataclass(frozen=True)
@@ -213,7 +205,7 @@ def _open_kind(store: Any, ref: str, kind: str, flag: str) -> Artifact:
 
 def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] = (), kb: str | None = None,
               top_up: str | None = None, base_hints: str | None = None,
-              progress: Callable[[int], None] | None = None) -> GenResult:
+              progress: Callable[[int], None] | None = None) -> StageResult:
     """Write (or find) the hints artifact for the conditions of ``conditions`` rollouts (and/or a top-up).
 
     Args:
@@ -283,4 +275,4 @@ def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] =
         writer.set_summary(summary)
 
     artifact, created = store.build(spec, fill)
-    return GenResult(artifact, created, dict(artifact.summary))
+    return StageResult(artifact, created, dict(artifact.summary))

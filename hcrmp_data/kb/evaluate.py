@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hcrmp_data.config import unknown_and_missing
 from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, read_jsonl
 
 QUERY_FIELDS = ("id", "text", "style", "scenario", "relevant", "split")
@@ -123,12 +124,11 @@ def load_groups(path: str | Path, corpus: Corpus | None = None) -> dict[str, tup
     for where, obj in read_jsonl(path):
         if not isinstance(obj, Mapping):
             raise CorpusError(f"{where}: expected a JSON object per line")
-        unknown = sorted(set(obj) - set(GROUP_FIELDS))
+        unknown, missing = unknown_and_missing(obj, GROUP_FIELDS)
         if unknown:
-            raise CorpusError(f"{where}: unknown field {unknown[0]!r}; fields are {', '.join(GROUP_FIELDS)}")
-        missing = [f for f in GROUP_FIELDS if f not in obj]
+            raise CorpusError(f"{where}: unknown field {unknown!r}; fields are {', '.join(GROUP_FIELDS)}")
         if missing:
-            raise CorpusError(f"{where}: missing field {missing[0]!r}")
+            raise CorpusError(f"{where}: missing field {missing!r}")
         name, members = obj["group"], obj["passages"]
         if not isinstance(name, str) or not name or name in groups:
             raise CorpusError(f"{where}: field 'group': {name!r} is empty, not a string or defined twice")
@@ -180,12 +180,11 @@ def load_queries(
 def _parse_query(obj: Any, where: str, known: set[str] | None, groups: Mapping[str, Sequence[str]]) -> EvalQuery:
     if not isinstance(obj, Mapping):
         raise CorpusError(f"{where}: expected a JSON object per line")
-    unknown = sorted(set(obj) - set(QUERY_FIELDS))
+    unknown, missing = unknown_and_missing(obj, QUERY_FIELDS, REQUIRED_QUERY_FIELDS)
     if unknown:
-        raise CorpusError(f"{where}: unknown field {unknown[0]!r}; fields are {', '.join(QUERY_FIELDS)}")
-    missing = [f for f in REQUIRED_QUERY_FIELDS if f not in obj]
+        raise CorpusError(f"{where}: unknown field {unknown!r}; fields are {', '.join(QUERY_FIELDS)}")
     if missing:
-        raise CorpusError(f"{where}: missing field {missing[0]!r}")
+        raise CorpusError(f"{where}: missing field {missing!r}")
     split = obj.get("split", "dev")
     if split not in SPLITS:
         raise CorpusError(f"{where}: field 'split': {split!r} is not one of {', '.join(SPLITS)}")

@@ -12,6 +12,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from hcrmp_data.config import unknown_and_missing
+
 ATTRIBUTES: tuple[str, ...] = ("safety", "efficiency", "comfort")
 """The critic attributes, in the order the multi-critic PPO uses them."""
 
@@ -146,10 +148,9 @@ def combine_priors(priors: Sequence[WeightPrior]) -> WeightPrior:
 
 
 def _as_vector(weights: Mapping[str, float]) -> list[float]:
-    unknown = sorted(set(weights) - set(ATTRIBUTES))
+    unknown, missing = unknown_and_missing(weights, ATTRIBUTES)
     if unknown:
-        raise PriorError(f"unknown attribute {unknown[0]!r}; attributes are {', '.join(ATTRIBUTES)}")
-    missing = [name for name in ATTRIBUTES if name not in weights]
+        raise PriorError(f"unknown attribute {unknown!r}; attributes are {', '.join(ATTRIBUTES)}")
     if missing:
-        raise PriorError(f"missing weight for {missing[0]!r}: give all of {', '.join(ATTRIBUTES)}")
+        raise PriorError(f"missing weight for {missing!r}: give all of {', '.join(ATTRIBUTES)}")
     return [float(weights[name]) for name in ATTRIBUTES]

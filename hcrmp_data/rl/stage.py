@@ -40,11 +40,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hcrmp_data.config import from_dict, to_dict
+from hcrmp_data.config import deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError, HcrmpError
 from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import COMPONENTS, Method, get_method
 from hcrmp_data.seeding import derive_seed
+from hcrmp_data.store.result import StageResult
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -65,15 +66,6 @@ TRAIN_COMMAND = "hcrmp-data train"
 EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")
 
 
-@dataclass(frozen=True)
-class StageResult:
-    """An artifact, whether it is new, and its summary."""
-
-    artifact: Artifact
-    created: bool
-    summary: dict[str, Any]
-
-
 # ---------------------------------------------------------------------------------------------- train
 
 
@@ -81,7 +73,7 @@ def resolve_ppo(config: TrainConfig, method: Method) -> PPOConfig:
     """The full PPOConfig of a run: DEFAULT_PPO, then ``config.ppo`` overrides, then the method's fields."""
     from hcrmp_data.rl.ppo import PPOConfig
 
-    data = _merge(DEFAULT_PPO, config.ppo)
+    data = deep_merge(json.loads(json.dumps(DEFAULT_PPO)), config.ppo)  # JSON copy: tuples as lists
     data.update(seed=config.seed, total_steps=config.steps, reward_components=list(method.reward_components))
     ppo = from_dict(PPOConfig, data, where="train.ppo")
     if ppo.vector_env != "async":
@@ -546,16 +538,6 @@ def _tensorboard(target: Path, rows: Sequence[dict[str, Any]]) -> str:
 def _last_finite(values: Sequence[float]) -> float | None:
     finite = [v for v in values if v is not None and math.isfinite(v)]
     return float(finite[-1]) if finite else None
-
-
-def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
-    out = json.loads(json.dumps(base))
-    for key, value in update.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 # ----------------------------------------------------------------------------------------------- eval

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["FORMAT_VERSION", "ROLLOUT_KIND", "RolloutConfig", "RolloutResult", "build_rollout", "episode_seed"]
+__all__ = ["FORMAT_VERSION", "ROLLOUT_KIND", "RolloutConfig", "build_rollout", "episode_seed"]
 
 
 def __getattr__(name: str) -> Any:

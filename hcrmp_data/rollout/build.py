@@ -5,30 +5,22 @@ from __future__ import annotations
 import multiprocessing as mp
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.rollout.config import POLICIES, RolloutConfig
 from hcrmp_data.seeding import derive_seed
+from hcrmp_data.store.result import StageResult
 
 if TYPE_CHECKING:
-    from hcrmp_data.store import Artifact
+    pass
 
 ROLLOUT_KIND = "rollout"
 FORMAT_VERSION = 1  # tables episodes, steps, agents, conditions as in rollout/schemas.py
 IMPL_VERSION = 1  # bump when this stage writes other rows for the same config
 COMMAND = "hcrmp-data rollout"
-
-
-@dataclass(frozen=True)
-class RolloutResult:
-    """The artifact, whether it is new, and the figures it summarises."""
-
-    artifact: Artifact
-    created: bool
-    summary: dict[str, Any]
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -61,7 +53,7 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
 
 
 def build_rollout(home: str | Path, config: RolloutConfig,
-                  progress: Callable[[int], None] | None = None) -> RolloutResult:
+                  progress: Callable[[int], None] | None = None) -> StageResult:
     """Run the episodes in spawned workers and write (or find) the rollout artifact under ``home``."""
     import pyarrow as pa
 
@@ -106,7 +98,7 @@ def build_rollout(home: str | Path, config: RolloutConfig,
         writer.set_summary(summary)
 
     artifact, created = store.build(spec, fill)
-    return RolloutResult(artifact, created, dict(artifact.summary))
+    return StageResult(artifact, created, dict(artifact.summary))
 
 
 def _summary(episodes: Any, conditions: Any, config: RolloutConfig) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from hcrmp_data.config import unknown_and_missing
 from hcrmp_data.errors import ConfigError
 
 COMPONENTS = ("safety", "efficiency", "comfort")
@@ -37,12 +38,11 @@ class RewardWeights:
     @classmethod
     def from_mapping(cls, weights: Mapping[str, float]) -> RewardWeights:
         """Build from a dict; a missing or unknown component is an error that names it."""
-        unknown = sorted(set(weights) - set(COMPONENTS))
+        unknown, missing = unknown_and_missing(weights, COMPONENTS)
         if unknown:
-            raise ConfigError(f"unknown reward component {unknown[0]!r}; components: {', '.join(COMPONENTS)}")
-        missing = [c for c in COMPONENTS if c not in weights]
+            raise ConfigError(f"unknown reward component {unknown!r}; components: {', '.join(COMPONENTS)}")
         if missing:
-            raise ConfigError(f"reward weight {missing[0]!r} is missing; give all of: {', '.join(COMPONENTS)}")
+            raise ConfigError(f"reward weight {missing!r} is missing; give all of: {', '.join(COMPONENTS)}")
         return cls(**{c: float(weights[c]) for c in COMPONENTS})
 
     def combine(self, rewards: Mapping[str, float]) -> float:

@@ -18,6 +18,7 @@ from hcrmp_data.store.appender import TableAppender
 from hcrmp_data.store.artifact import MANIFEST_NAME, Artifact
 from hcrmp_data.store.hashing import file_hash, parquet_hash, table_hash
 from hcrmp_data.store.ids import ArtifactSpec, is_artifact_id, kind_of
+from hcrmp_data.store.result import StageResult
 from hcrmp_data.store.schema import Column, TableSchema, register_schema, schemas_for
 from hcrmp_data.store.store import Store, open_artifact
 from hcrmp_data.store.writer import ArtifactWriter
@@ -28,6 +29,7 @@ __all__ = [
     "ArtifactSpec",
     "ArtifactWriter",
     "Column",
+    "StageResult",
     "Store",
     "TableAppender",
     "TableSchema",

@@ -25,21 +25,18 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "config") -> T
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where}: expected a table of keys, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(data) - set(fields))
+    unknown, missing = unknown_and_missing(data, tuple(fields), [n for n, f in fields.items() if _is_required(f)])
     if unknown:
-        raise ConfigError(
-            f"{where}: unknown key {unknown[0]!r}; valid keys are: {', '.join(sorted(fields))}"
-        )
+        raise ConfigError(f"{where}: unknown key {unknown!r}; valid keys are: {', '.join(sorted(fields))}")
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
         kwargs[name] = _coerce(hints[name], value, f"{where}.{name}")
+    if missing:
+        raise ConfigError(f"{where}: missing required key {missing!r}")
     try:
         return cls(**kwargs)
-    except TypeError as exc:  # a required field is missing
-        missing = [n for n, f in fields.items() if n not in data and _is_required(f)]
-        if missing:
-            raise ConfigError(f"{where}: missing required key {missing[0]!r}") from exc
+    except TypeError as exc:
         raise ConfigError(f"{where}: {exc}") from exc
 
 

@@ -21,11 +21,8 @@ import io
 import math
 import os
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from hcrmp_data.errors import SimulationError
 from hcrmp_data.sim.networks import NETWORK_DIR
@@ -109,15 +106,6 @@ class _StderrToLog:
     def close(self) -> None:
         os.close(self.fd)
         os.close(self.saved)
-
-
-@dataclass
-class AgentArrays:
-    """Background agents near the ego this step, as parallel arrays (centre poses)."""
-
-    ids: list[str]
-    boxes: np.ndarray  # [N, 5] cx, cy, heading, half_length, half_width
-    vel: np.ndarray  # [N, 2] world-frame velocity, m/s
 
 
 class SumoSession:
@@ -323,12 +311,6 @@ class SumoSession:
                          speed * c, speed * s, KIND_STATIC if vid == OBSTACLE else KIND_VEHICLE))
             ids.append(vid)
         return ids, rows
-
-    def agents(self) -> AgentArrays:
-        """The same agents as ``agent_rows``, as arrays (for tools; the env uses the rows)."""
-        ids, rows = self.agent_rows()
-        table = np.array([r[:7] for r in rows], dtype=np.float64).reshape(-1, 7)
-        return AgentArrays(ids, table[:, :5], table[:, 5:])
 
     def vehicle_count(self) -> int:
         """Vehicles SUMO is driving now (including the ego and its helpers)."""

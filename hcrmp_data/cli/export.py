@@ -1,4 +1,5 @@
-"""CLI commands of the export area: ``export-mcap`` (Foxglove logs) and ``render`` (bird's-eye PNG/GIF)."""
+"""CLI commands of the export area: ``export-mcap`` (Foxglove logs), ``export-minari`` (offline-RL datasets)
+and ``render`` (bird's-eye PNG/GIF)."""
 
 from __future__ import annotations
 
@@ -40,6 +41,45 @@ def export_mcap_cmd(ctx: Context, rollout: str, episodes: tuple[int, ...], out: 
         click.echo(f"skipped {topic}: {reason}")
 
 
+@click.command("export-minari")
+@click.argument("rollout", metavar="ROLLOUT_ID")
+@click.option("--out", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Minari datasets folder (what MINARI_DATASETS_PATH names); the dataset goes to "
+                   "DIR/<dataset id>. Default: HOME/exports/minari.")
+@click.option("--dataset-id", default=None, metavar="NAMESPACE/NAME-vN",
+              help="Minari dataset id. Default: hcrmp/<scenario>-<density>-v0, e.g. hcrmp/trilemma-medium-v0.")
+@click.option("--final-obs", type=click.Choice(["replay", "nan"]), default="replay", show_default=True,
+              help="The final observation of each episode, which rollouts do not store: replay the episode "
+                   "from its seed and actions (checked step by step against the stored data), or NaN.")
+@click.option("--force", is_flag=True, help="Replace a dataset of that id already there, whatever made it.")
+@json_option
+@click.pass_obj
+def export_minari_cmd(ctx: Context, rollout: str, out: str | None, dataset_id: str | None, final_obs: str,
+                      force: bool, as_json: bool) -> None:
+    """Write every episode of a rollout as a Minari dataset for offline RL (needs the minari extra).
+
+    \b
+    Example: hcrmp-data export-minari rollout-1a2b --json
+    then:    MINARI_DATASETS_PATH=hcrmp-home/exports/minari \\
+             python -c "import minari; print(minari.load_dataset('hcrmp/trilemma-medium-v0'))"
+    or:      minari.MinariDataset(PATH) with the PATH this command prints.
+    Observations are the env's Box(104) vector, actions Box(2) in [-1, 1]; rewards, terminations,
+    truncations and episode seeds are the rollout's; the metadata names the rollout and its content hash.
+    An identical export already there is left alone; a different one is refused without --force.
+    --json prints {"dataset_id", "path", "episodes", "steps", "rollout", "root", "created"}.
+    """
+    from hcrmp_data.export.minari_dataset import export_minari
+
+    result = export_minari(ctx.home, rollout, out, dataset_id, force=force, final_obs=final_obs)
+    if as_json:
+        emit_json(result.to_json())
+        return
+    verb = "wrote" if result.created else "already there, nothing to do:"
+    click.echo(f"{verb} {result.dataset_id} at {result.path}: {result.episodes} episode(s), {result.steps} steps "
+               f"of {result.rollout}")
+    click.echo(f"load it: MINARI_DATASETS_PATH={result.root} then minari.load_dataset({result.dataset_id!r})")
+
+
 @click.command("render")
 @click.argument("rollout", metavar="ROLLOUT_ID")
 @click.option("--episode", type=click.IntRange(min=0), required=True, help="Episode to render.")
@@ -73,4 +113,5 @@ def render_cmd(ctx: Context, rollout: str, episode: int, out: str, hints: str | 
 def register(group: click.Group) -> None:
     """Add this area's commands to the top-level group."""
     group.add_command(export_mcap_cmd)
+    group.add_command(export_minari_cmd)
     group.add_command(render_cmd)

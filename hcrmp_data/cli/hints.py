@@ -18,8 +18,9 @@ from hcrmp_data.hints.config import HintsConfig
 @click.option("--temperature", type=click.FloatRange(0.0, 2.0), default=None, help="Sampling temperature (0.7).")
 @click.option("--seed", type=int, default=None, help="Run seed of the per-sample seeds (0).")
 @click.option("--no-retrieval", is_flag=True, help="Prompts without KB passages, no anchoring (hcrmp-no-csa).")
-@click.option("--top-up", "top_up", default=None, metavar="MISSES_ID",
-              help="Add hints for the conditions a run recorded as misses (a new version).")
+@click.option("--top-up", "top_up", multiple=True, metavar="MISSES_ID",
+              help="Add hints for the conditions a run recorded as misses (a new version); repeat to pool "
+                   "several runs' misses.")
 @click.option("--hints", "base_hints", default=None, metavar="HINTS_ID",
               help="With --top-up: the hints version to extend. Default: the one the run replayed.")
 @click.option("--base-url", default=None, help="openai: server root up to /v1, e.g. http://127.0.0.1:8000/v1.")
@@ -31,7 +32,7 @@ from hcrmp_data.hints.config import HintsConfig
 @click.pass_obj
 def gen_hints_cmd(ctx: Context, config: HintsConfig, conditions: tuple[str, ...], kb: str | None, backend: str | None,
                   samples: int | None, temperature: float | None, seed: int | None, no_retrieval: bool,
-                  top_up: str | None, base_hints: str | None, base_url: str | None, model: str | None,
+                  top_up: tuple[str, ...], base_hints: str | None, base_url: str | None, model: str | None,
                   concurrency: int | None, more_conditions: tuple[str, ...], as_json: bool) -> None:
     """Generate K hints per distinct condition of some rollouts and write a hints artifact.
 
@@ -58,7 +59,7 @@ def gen_hints_cmd(ctx: Context, config: HintsConfig, conditions: tuple[str, ...]
     data["openai"].update(openai)
     config = from_dict(HintsConfig, data, where="gen-hints options")
     with tqdm(desc="gen-hints", unit="hint", disable=None, leave=False) as bar:
-        result = gen_hints(ctx.home, config, conditions=(*conditions, *more_conditions), kb=kb, top_up=top_up,
+        result = gen_hints(ctx.home, config, conditions=(*conditions, *more_conditions), kb=kb, top_up=top_up or None,
                            base_hints=base_hints, progress=bar.update)
     emit_artifact(result.artifact, result.created, as_json, summary=result.summary)
 

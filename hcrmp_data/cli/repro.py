@@ -38,19 +38,35 @@ class _Display:
 @click.option("--profile", "profile_name", required=True, metavar="NAME|FILE",
               help="A profile of pipelines/ (micro, smoke, ...) or a profile TOML file.")
 @click.option("--print-config", is_flag=True, help="Print the resolved profile and exit.")
+@click.option("--shard", "shard_text", default=None, metavar="I/N",
+              help="Run part I of N (by training cell; no report): merge the N homes with `hcrmp-data merge`, "
+                   "then a plain run writes the report.")
+@click.option("--engine", type=click.Choice(["local", "ray"]), default="local", show_default=True,
+              help="Where train/eval tasks run: this machine, or Ray tasks (the ray extra). Same artifacts.")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="local: train/eval tasks at once (each spawns its own env workers).")
+@click.option("--ray-address", default=None, metavar="ADDR",
+              help="ray: a running cluster (e.g. auto or ray://head:10001); default: start a local Ray instance.")
 @json_option
 @click.pass_obj
-def repro_cmd(ctx: Context, profile_name: str, print_config: bool, as_json: bool) -> None:
-    """Run a pipeline profile stage by stage (build-kb, rollout, gen-hints, report) and write its report.
+def repro_cmd(ctx: Context, profile_name: str, print_config: bool, shard_text: str | None, engine: str, jobs: int,
+              ray_address: str | None, as_json: bool) -> None:
+    """Run a pipeline profile stage by stage and write its report.
 
     \b
+    Stages: build-kb -> rollout -> gen-hints -> train -> top-up -> eval -> report.
     Example: hcrmp-data repro --profile smoke
+    Scale out: hcrmp-data repro --profile paper --shard 2/4   (on each of 4 machines), or --engine ray.
     Finished stages are skipped on a rerun (their artifacts exist); a killed run resumes.
-    --json prints {"artifact", "path", "report", "artifacts": {stage: id}} (artifact: the report's id).
+    --json prints {"artifact", "path", "report", "artifacts": {stage: id}} (artifact: the report's id;
+    with --shard, the last stage's and report null).
     """
     from hcrmp_data.pipelines.config import load_profile, profile_dict
-    from hcrmp_data.pipelines.runner import run_profile
+    from hcrmp_data.pipelines.engines import EngineOptions
+    from hcrmp_data.pipelines.runner import Shard, run_profile
 
+    shard = Shard.parse(shard_text) if shard_text else None
+    options = EngineOptions(engine, jobs, ray_address)
     profile, path = load_profile(profile_name)
     if print_config:
         if as_json:
@@ -58,13 +74,16 @@ def repro_cmd(ctx: Context, profile_name: str, print_config: bool, as_json: bool
         else:
             click.echo(dumps_toml(profile_dict(profile)), nl=False)
         return
-    click.echo(f"repro: profile {profile.name} ({path}) into {ctx.home}", err=True)
-    result = run_profile(ctx.home, profile, progress=_Display())
+    part = f", shard {shard.index}/{shard.count}" if shard else ""
+    click.echo(f"repro: profile {profile.name} ({path}){part} into {ctx.home}", err=True)
+    result = run_profile(ctx.home, profile, progress=_Display(), engine=options.make(), shard=shard)
     doc = result.to_json()
     if as_json:
         emit_json(doc)
     else:
-        click.echo(f"report {doc['artifact']}: {doc['report']}")
+        click.echo(f"report {doc['artifact']}: {doc['report']}" if doc["report"] else
+                   f"shard done: {len(result.runs)} stages; merge the shards' homes (hcrmp-data merge) and run "
+                   "without --shard for the report")
 
 
 def register(group: click.Group) -> None:

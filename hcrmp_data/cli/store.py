@@ -174,6 +174,32 @@ def register(group: click.Group) -> None:
             card = _table(body, ["COLUMN", "TYPE", "UNIT", "FRAME", "DESCRIPTION"])
             click.echo("\n".join("  " + line for line in card.splitlines()))
 
+    @group.command("merge")
+    @click.argument("sources", nargs=-1, required=True, metavar="SRC_HOME...")
+    @json_option
+    @click.pass_obj
+    def merge_command(obj: Context, sources: tuple[str, ...], as_json: bool) -> None:
+        """Copy the artifacts of other homes (e.g. the shards of `repro --shard i/n`) into this one.
+
+        \b
+        Example, after `hcrmp-data --home shard1 repro --profile paper --shard 1/2` (and 2/2 elsewhere):
+          hcrmp-data --home merged merge shard1 shard2
+          hcrmp-data --home merged repro --profile paper     # finds every stage, writes the report
+        Each artifact is verified before it is copied; ids already here are kept. --json prints
+        {"copied": [ids], "same": [ids], "differs": [ids]} (differs: same id, other bytes: another platform).
+        """
+        from hcrmp_data.store import Store
+        from hcrmp_data.store.merge import merge_stores
+
+        report = merge_stores(Store(obj.home), list(sources))
+        if as_json:
+            emit_json(report.to_dict())
+            return
+        click.echo(f"copied {len(report.copied)}, already here {len(report.same)} into {obj.home}")
+        for artifact_id in report.differs:
+            click.echo(f"warning: {artifact_id} is here with other bytes (built on another platform?); kept this "
+                       "side's copy", err=True)
+
     @group.command("gc")
     @click.option("--unreachable", is_flag=True, help="Also remove artifacts no kept root was built from.")
     @click.option(

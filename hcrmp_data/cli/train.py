@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_json, json_option
+from hcrmp_data.errors import ConfigError
 from hcrmp_data.rl.config import DENSITIES, SCENARIOS, EvalConfig, TrainConfig
 
 METHOD_NAMES = ("ppo", "mc-ppo", "hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "llm-reward", "vlm-reward",
@@ -102,11 +103,15 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
 @click.option("--scenario", type=click.Choice(SCENARIOS), default=None, help="Default: the training scenario.")
 @click.option("--density", type=click.Choice(DENSITIES), default=None, help="Default: the training density.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, help="Worker processes (one SUMO each).")
+@click.option("--replay-hints", "replay_hints", multiple=True, metavar="TOPPED_UP_ID",
+              help="A top-up (gen-hints --top-up) of a checkpoint's training hints: those checkpoints replay it "
+                   "instead (repeatable: one per hints version).")
 @config_options(EvalConfig, section="eval")
 @json_option
 @click.pass_obj
 def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], episodes: int | None,
-             scenario: str | None, density: str | None, workers: int, as_json: bool) -> None:
+             scenario: str | None, density: str | None, workers: int, replay_hints: tuple[str, ...],
+             as_json: bool) -> None:
     """Evaluate checkpoints on fixed seeds (disjoint from training, the same for every method).
 
     \b
@@ -117,10 +122,19 @@ def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], epi
     import dataclasses
 
     from hcrmp_data.rl.stage import evaluate_checkpoints, metrics_markdown
+    from hcrmp_data.store import open_artifact
 
     values = {"episodes": episodes, "scenario": scenario, "density": density}
     config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})
-    result = evaluate_checkpoints(ctx.home, list(checkpoints), config, workers=workers)
+    replay = {}
+    for ref in replay_hints:
+        topped = open_artifact(ref, ctx.home)
+        base = topped.summary.get("topped_up_from")
+        if topped.kind != "hints" or not base:
+            raise ConfigError(f"--replay-hints {ref}: {topped.id} is not a topped-up hints artifact "
+                              "(gen-hints --top-up RUN writes one)")
+        replay[str(base)] = topped.id
+    result = evaluate_checkpoints(ctx.home, list(checkpoints), config, workers=workers, replay_hints=replay)
     rows = result.summary.get("metrics", [])
     if as_json:
         emit_json(_artifact_document(result, metrics=rows))

@@ -16,8 +16,11 @@ The replay contract (docs/hints.md):
   is always another condition's full hint (ASR vectors and anchored weights). An empty bank gives the
   fixed default hint.
 * Every lookup is logged with its outcome (``delivered``, ``late->fallback``, ``invalid->fallback``,
-  ``miss->fallback``, ``bank_empty->default``); ``write_tables`` puts the ``lookups`` and ``misses``
-  tables into the run's artifact, and ``gen-hints --top-up RUN_ID`` fills the misses.
+  ``miss->fallback``, ``miss->default``: a missing hint on an empty bank, ``bank_empty->default``: a
+  late or invalid one on an empty bank); ``write_tables`` puts the ``lookups`` and ``misses`` tables
+  into the run's artifact, and ``gen-hints --top-up RUN_ID`` fills the misses.
+* ``preseed`` names the replayed artifact itself as that history: its conditions are the LLM's
+  answers from before the run (the rollout phase), so a miss falls back to the nearest of them.
 
 No backend and no text embedding is called: a lookup is a dict access, two draws and, on a
 fallback, one nearest-neighbour search.
@@ -47,7 +50,7 @@ if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 OUTCOMES: tuple[str, ...] = ("delivered", "late->fallback", "invalid->fallback", "miss->fallback",
-                             "bank_empty->default")
+                             "miss->default", "bank_empty->default")
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,7 @@ class CacheConfig:
     window_ms: float = 1000.0  # delivery window: a response slower than this is late
     default_weights: tuple[float, float, float] = (0.5, 0.3, 0.2)  # safety, efficiency, comfort on an empty bank
     exclude_same_condition: bool = True  # a fallback never uses an earlier entry of the same condition
+    preseed: bool = False  # start the bank with the replayed hints' own conditions (their history), not empty
     bank: BankConfig = field(default_factory=BankConfig)  # nearest-neighbour index settings
 
     def __post_init__(self) -> None:
@@ -153,10 +157,13 @@ class SemanticCache:
         self._misses: dict[str, list[Any]] = {}
         self.history_id: str | None = None
         if history is not None:
-            self._preseed(history, home)
+            table, self.history_id = _load_table(history, home)
+            self._preseed(table)
+        elif self.config.preseed:
+            self.history_id = self.hints_id
+            self._preseed(table)
 
-    def _preseed(self, history: Any, home: Any) -> None:
-        table, self.history_id = _load_table(history, home)
+    def _preseed(self, table: pa.Table) -> None:
         texts = dict(zip(table.column("prompt_hash").to_pylist(), table.column("condition_json").to_pylist(),
                          strict=True))
         for ph, samples in _samples(table).items():
@@ -210,7 +217,8 @@ class SemanticCache:
         pos, dist = self.bank.nearest(condition_vector(condition), condition["scenario"], exclude=exclude)
         if pos < 0:
             zeros_s, zeros_o = np.zeros(SCENARIO_DIM, np.float32), np.zeros(OBJECT_DIM, np.float32)
-            return CachedHint("bank_empty->default", zeros_s, zeros_o, np.array(self.config.default_weights), None,
+            empty = "miss->default" if outcome == "miss->fallback" else "bank_empty->default"  # keep the miss
+            return CachedHint(empty, zeros_s, zeros_o, np.array(self.config.default_weights), None,
                               -1, float("nan"))
         ph, s = self._payload[pos]
         return CachedHint(outcome, s.scenario_vec, s.object_vec, s.weights, ph, s.sample, dist)
@@ -236,7 +244,7 @@ class SemanticCache:
         outcomes = self._log.get("outcome", [])
         n = len(outcomes)
         out = {o: (outcomes.count(o) / n if n else 0.0) for o in OUTCOMES}
-        out["coverage"] = 1.0 - out["miss->fallback"] if n else 0.0
+        out["coverage"] = 1.0 - out["miss->fallback"] - out["miss->default"] if n else 0.0
         return out
 
     def lookups_table(self) -> pa.Table:

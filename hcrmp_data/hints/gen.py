@@ -204,15 +204,17 @@ def _open_kind(store: Any, ref: str, kind: str, flag: str) -> Artifact:
 
 
 def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] = (), kb: str | None = None,
-              top_up: str | None = None, base_hints: str | None = None,
+              top_up: str | Sequence[str] | None = None, base_hints: str | None = None,
               progress: Callable[[int], None] | None = None) -> StageResult:
     """Write (or find) the hints artifact for the conditions of ``conditions`` rollouts (and/or a top-up).
 
     Args:
         conditions: rollout artifact ids (or prefixes) whose conditions tables to cover.
         kb: KB artifact id for retrieval; None = the latest KB (ignored when ``config.retrieval`` is off).
-        top_up: an artifact with a ``misses`` table (a training or evaluation run).
-        base_hints: the hints artifact to top up; default: the hints artifact among ``top_up``'s inputs.
+        top_up: one or more artifacts with a ``misses`` table (training or evaluation runs); their misses
+            are pooled into one new version.
+        base_hints: the hints artifact to top up; default: the hints artifact among ``top_up``'s inputs
+            (the runs must then have replayed the same one).
     """
     import hcrmp_data.hints.schemas  # noqa: F401  (registers the hints table)
     from hcrmp_data.rollout.worker import pin_env_threads
@@ -220,27 +222,31 @@ def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] =
 
     pin_env_threads(1)
     store = Store(home)
-    if not conditions and top_up is None:
-        raise ConfigError("gen-hints: give --conditions ROLLOUT_ID... and/or --top-up MISSES_ID")
     rollouts = [_open_kind(store, ref, "rollout", "--conditions") for ref in conditions]
     for r in rollouts:
         r.require_format(1, regenerate="hcrmp-data rollout")
-    misses = None
+    runs = [top_up] if isinstance(top_up, str) else list(top_up or ())
+    if not conditions and not runs:
+        raise ConfigError("gen-hints: give --conditions ROLLOUT_ID... and/or --top-up MISSES_ID")
+    misses = [store.open(ref) for ref in runs]
     old = None
-    if top_up is not None:
-        misses = store.open(top_up)
-        if "misses" not in misses.tables:
-            raise HcrmpError(f"--top-up {top_up}: artifact {misses.id} has no misses table (written by a run's "
+    for ref, run in zip(runs, misses, strict=True):
+        if "misses" not in run.tables:
+            raise HcrmpError(f"--top-up {ref}: artifact {run.id} has no misses table (written by a run's "
                              "SemanticCache.write_tables)")
+    if misses:
         if base_hints is None:
-            found = [i for i in misses.inputs if i.startswith(f"{HINTS_KIND}-")]
+            found = sorted({i for run in misses for i in run.inputs if i.startswith(f"{HINTS_KIND}-")})
             if not found:
-                raise HcrmpError(f"--top-up {top_up}: {misses.id} was not built from a hints artifact; name the "
-                                 "hints version to extend with --hints ID")
+                raise HcrmpError(f"--top-up {runs[0]}: {misses[0].id} was not built from a hints artifact; name "
+                                 "the hints version to extend with --hints ID")
+            if len(found) > 1:
+                raise HcrmpError(f"--top-up: the runs replayed different hints ({', '.join(found)}); top them up "
+                                 "one hints version at a time, or name the one to extend with --hints ID")
             base_hints = found[0]
         old = _open_kind(store, base_hints, HINTS_KIND, "--hints")
         old.require_format(FORMAT_VERSION, regenerate=COMMAND)
-    wanted = conditions_of([*rollouts, *([misses] if misses is not None else [])])
+    wanted = conditions_of([*rollouts, *misses])
     if old is not None:
         have = set(old.table("hints", columns=["prompt_hash"]).column(0).to_pylist())
         wanted = {ph: c for ph, c in wanted.items() if ph not in have}
@@ -249,8 +255,8 @@ def gen_hints(home: str | Path, config: HintsConfig, conditions: Sequence[str] =
         from hcrmp_data.kb.retrieval import open_kb
 
         kb_obj = open_kb(kb, home)
-    inputs = tuple(a.id for a in ([old] if old is not None else []) + ([misses] if misses is not None else [])
-                   + rollouts) + ((kb_obj.id,) if kb_obj is not None and kb_obj.id else ())
+    inputs = tuple(a.id for a in ([old] if old is not None else []) + misses + rollouts) \
+        + ((kb_obj.id,) if kb_obj is not None and kb_obj.id else ())
     spec = ArtifactSpec(kind=HINTS_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION,
                         config=config.identity(), inputs=inputs, determinism="platform")
 

@@ -56,7 +56,8 @@ LOOKUPS = TableSchema("lookups", [
     Column("scenario", "string", None, "the condition's scenario"),
     Column("density", "string", None, "the condition's density class"),
     Column("outcome", "string", None,
-           "delivered, late->fallback, invalid->fallback, miss->fallback or bank_empty->default"),
+           "delivered, late->fallback, invalid->fallback, miss->fallback, miss->default (a miss on an empty bank) or "
+           "bank_empty->default (late or invalid on an empty bank)"),
     Column("sample", "int16", None, "sample drawn (-1 on a miss)"),
     Column("latency_ms", "float64", "ms", "latency drawn for this request (NaN on a miss)"),
     Column("source_prompt_hash", "string", None, "whose hint was used (the fallback entry's condition)"),

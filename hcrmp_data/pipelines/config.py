@@ -22,8 +22,8 @@ from hcrmp_data.rollout.config import DENSITIES, POLICIES, SCENARIOS, RolloutCon
 
 PROFILES_DIR = "pipelines"  # next to the project's kb/ folder
 # Every stage the runner knows, in the order it runs them.
-STAGES: tuple[str, ...] = ("build-kb", "rollout", "gen-hints", "train", "eval", "report")
-NEEDS: dict[str, tuple[str, ...]] = {"gen-hints": ("rollout",), "eval": ("train",)}
+STAGES: tuple[str, ...] = ("build-kb", "rollout", "gen-hints", "train", "top-up", "eval", "report")
+NEEDS: dict[str, tuple[str, ...]] = {"gen-hints": ("rollout",), "top-up": ("train",), "eval": ("train",)}
 
 
 @dataclass(frozen=True)
@@ -250,6 +250,24 @@ class Profile:
             rates = self.rates() if get_method(run.method).needs_hints else (None,)
             out.extend((name + rate_tag(rate), run, rate) for rate in rates)
         return out
+
+    def top_up_stages(self) -> list[tuple[str, tuple[str, str], HintVariant]]:
+        """(stage name, training cell, hints variant) of every top-up: per cell, each hints version its runs
+        replayed gets the conditions they missed (``gen-hints --top-up``), and that cell's eval replays it."""
+        if "top-up" not in self.pipeline.stages:
+            return []
+        from hcrmp_data.rl.methods import get_method
+
+        out = []
+        for cell in self.train.cells():
+            for variant in self.hint_variants():
+                if any(self._reads(get_method(m), variant) for m in self.train.methods):
+                    out.append((f"top-up/{cell[0]}/{cell[1]}{variant.stage[len('gen-hints'):]}", cell, variant))
+        return out
+
+    def _reads(self, method: Any, variant: HintVariant) -> bool:
+        """Whether ``method``'s runs replay ``variant`` (the runner's choice of hints, spelled once)."""
+        return method.needs_hints and (method.retrieval is not False) == variant.config.retrieval
 
     def eval_stages(self) -> list[tuple[str, tuple[str, str], float | None]]:
         """(stage name, training cell, sweep rate) of every eval artifact."""

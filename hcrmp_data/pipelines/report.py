@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.config import finite_json
+from hcrmp_data.hints.cache import OUTCOMES
 from hcrmp_data.pipelines.config import Profile, rate_tag
 
 if TYPE_CHECKING:
@@ -37,7 +38,7 @@ METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
 WEIGHTS = ("safety", "efficiency", "comfort")
 SAFETY_CRITICAL = ("trilemma", "occluded_pedestrian")  # the paper's Table 2 conditions
 ABLATION = ("hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm")  # Table 3 rows (ours: + no-scm)
-SCM_OUTCOMES = ("delivered", "late->fallback", "invalid->fallback", "miss->fallback", "bank_empty->default")
+SCM_OUTCOMES = OUTCOMES  # every SemanticCache outcome, in its order
 PAPER_FILE = "paper_results.toml"  # the paper's published tables, transcribed (package data of this module)
 PAPER_TABLES = ("table1", "table2", "table3")
 ITERATION_ROW = " (iter=0 / iter=K)"  # a paper_row whose iteration is the hints' reflection round (llm-reward)

@@ -31,7 +31,7 @@ import json
 import math
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -61,7 +61,8 @@ HINTS_FORMAT = 1  # the hints artifact format this stage reads
 EVAL_RUN_SEED = 20_240_501  # the SCM draws of evaluation: the same for every method (paired comparisons)
 EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training seeds never do
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
-                   "miss->fallback": "hint_missed", "bank_empty->default": "hint_default"}
+                   "miss->fallback": "hint_missed", "miss->default": "hint_missed",
+                   "bank_empty->default": "hint_default"}  # hint_missed: the hints lacked the condition
 TRAIN_COMMAND = "hcrmp-data train"
 EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")
 
@@ -375,7 +376,10 @@ def _drain(envs: Any, run_dir: Path, update: int) -> dict[str, float]:
 def _shares(table: pa.Table) -> dict[str, float]:
     outcomes = table.column("outcome").to_pylist()
     n = max(len(outcomes), 1)
-    return {column: outcomes.count(outcome) / n for outcome, column in OUTCOME_COLUMNS.items()}
+    shares = dict.fromkeys(OUTCOME_COLUMNS.values(), 0.0)
+    for outcome, column in OUTCOME_COLUMNS.items():
+        shares[column] += outcomes.count(outcome) / n
+    return shares
 
 
 def _write_policy(last: Path, target: Path, method: Method, config: TrainConfig) -> None:
@@ -464,9 +468,10 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
 
 
 def _is_miss(table: pa.Table) -> Any:
+    import pyarrow as pa
     import pyarrow.compute as pc
 
-    return pc.equal(table.column("outcome"), "miss->fallback")
+    return pc.is_in(table.column("outcome"), value_set=pa.array(["miss->fallback", "miss->default"]))
 
 
 def misses_table(lookups: pa.Table) -> pa.Table:
@@ -604,8 +609,15 @@ def open_checkpoint(store: Any, ref: str) -> _Checkpoint:
     return _Checkpoint(artifact, config, method, hints_path)
 
 
-def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConfig, workers: int = 1) -> StageResult:
-    """Evaluate checkpoints on the fixed seeds and write (or find) the eval artifact."""
+def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConfig, workers: int = 1,
+                         replay_hints: Mapping[str, str] | None = None) -> StageResult:
+    """Evaluate checkpoints on the fixed seeds and write (or find) the eval artifact.
+
+    Args:
+        replay_hints: training hints id -> a topped-up version of it (``gen-hints --top-up``): the
+            checkpoints that trained on the first replay the second, so conditions first met in
+            training are answered from the memory bank at evaluation, as the SCM would have them.
+    """
     import hcrmp_data.rl.schemas  # noqa: F401
     from hcrmp_data.store import ArtifactSpec, Store
 
@@ -616,12 +628,18 @@ def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConf
     store = Store(home)
     ckpts = [open_checkpoint(store, r) for r in refs]
     ckpts = sorted({c.artifact.id: c for c in ckpts}.values(), key=lambda c: c.artifact.id)
+    replay = _replayed(store, ckpts, dict(replay_hints or {}))
+    ckpts = [dataclasses.replace(c, hints_path=str(store.path_for(replay[_hints_id(c)])))
+             if _hints_id(c) in replay else c for c in ckpts]
     scenario = config.scenario or _same(ckpts, "scenario", "--scenario")
     density = config.density or _same(ckpts, "density", "--density")
     identity = {**dataclasses.asdict(config), "scenario": scenario, "density": density, "seed_scheme": 1,
                 "eval_run_seed": EVAL_RUN_SEED}
+    if replay:  # absent otherwise: evals without a top-up keep their ids
+        identity["replay_hints"] = dict(sorted(replay.items()))
     spec = ArtifactSpec(kind="eval", format_version=EVAL_FORMAT, impl_version=EVAL_IMPL, config=identity,
-                        inputs=tuple(c.artifact.id for c in ckpts), determinism="platform")
+                        inputs=(*(c.artifact.id for c in ckpts), *sorted(set(replay.values()))),
+                        determinism="platform")
     seeds = eval_seeds(scenario, density, config.episodes)
 
     def fill(writer: Any) -> None:
@@ -652,6 +670,26 @@ def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConf
 
     artifact, created = store.build(spec, fill)
     return StageResult(artifact, created, dict(artifact.summary))
+
+
+def _hints_id(ckpt: _Checkpoint) -> str | None:
+    return Path(ckpt.hints_path).name if ckpt.hints_path else None
+
+
+def _replayed(store: Any, ckpts: Sequence[_Checkpoint], replay: dict[str, str]) -> dict[str, str]:
+    """``replay`` checked: each value a hints artifact topped up (directly or in steps) from its key."""
+    used = {_hints_id(c) for c in ckpts}
+    for base, topped in replay.items():
+        if base not in used:
+            raise ConfigError(f"eval: replay hints {base} -> {topped}: no checkpoint given was trained on {base}")
+        artifact = store.open(topped)
+        chain = artifact
+        while chain.summary.get("topped_up_from") not in (None, base):
+            chain = store.open(str(chain.summary["topped_up_from"]))
+        if artifact.kind != "hints" or chain.summary.get("topped_up_from") != base:
+            raise ConfigError(f"eval: {artifact.id} is not a top-up of {base} (gen-hints --top-up RUN --hints "
+                              f"{base} writes one)")
+    return {base: store.resolve(topped) for base, topped in replay.items()}
 
 
 def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:

@@ -6,6 +6,7 @@ density, surrogate hints with and without retrieval); each test trains in its ow
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import pickle
@@ -95,12 +96,35 @@ def test_train_json_and_artifact_contents(trained: dict[str, Any], base: dict[st
     assert 0.0 <= curve[0]["hint_delivered"] <= 1.0
     shares = trained["summary"]["scm"]["shares"]
     assert sum(shares.values()) == pytest.approx(1.0)
-    assert "not installed" in trained["summary"]["tensorboard"]
+    if importlib.util.find_spec("tensorboard") is None:
+        assert "not installed" in trained["summary"]["tensorboard"]
+    else:  # the tensorboard extra (make installs it): event files beside the store, never in the artifact
+        assert "written to" in trained["summary"]["tensorboard"]
+        assert list((trained["home"] / "tensorboard" / trained["artifact"]).glob("events.out.tfevents.*"))
     assert list((trained["home"] / "logs").glob("sumo-*.log"))  # SUMO's messages went under --home
     misses = art.table("misses")
     assert set(misses.column_names) >= {"condition_json", "count"}
     topped = invoke(trained["home"], "gen-hints", "--top-up", trained["artifact"], "--samples", "2")
     assert topped["summary"]["new_conditions"] == misses.num_rows  # gen-hints --top-up reads the misses
+    # evaluated on another scenario, every condition is new: top up from the eval's misses, then replay
+    plain = invoke(trained["home"], "eval", "--checkpoint", trained["artifact"], "--episodes", "1",
+                   "--scenario", "merging")
+    base_hints = next(i for i in art.inputs if i.startswith("hints-"))
+    from hcrmp_data.store import open_artifact
+
+    missed = {r["prompt_hash"] for r in open_artifact(plain["artifact"], trained["home"]).table("misses").to_pylist()}
+    assert missed
+    topped = invoke(trained["home"], "gen-hints", "--top-up", plain["artifact"], "--hints", base_hints,
+                    "--samples", "2")
+    replayed = invoke(trained["home"], "eval", "--checkpoint", trained["artifact"], "--episodes", "1",
+                      "--scenario", "merging", "--replay-hints", topped["artifact"])
+    ev = open_artifact(replayed["artifact"], trained["home"])
+    assert ev.config["replay_hints"] == {base_hints: topped["artifact"]}
+    assert topped["artifact"] in ev.inputs and replayed["artifact"] != plain["artifact"]
+    bank = {r["prompt_hash"] for r in open_artifact(topped["artifact"], trained["home"]).table("hints").to_pylist()}
+    assert missed <= bank
+    still = {r["prompt_hash"] for r in ev.table("misses").to_pylist()}
+    assert not still & bank  # a condition the top-up answered is never a miss again
 
 
 def test_same_command_same_bytes_whatever_the_worker_count(trained: dict[str, Any], base: dict[str, Any],

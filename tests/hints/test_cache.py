@@ -90,6 +90,27 @@ def test_first_late_request_gets_the_default_and_history_preseeds(hints) -> None
     assert hint.outcome == "late->fallback" and hint.source_prompt_hash != conds[0].prompt_hash("hcrmp-prompt/1")
 
 
+def test_a_miss_on_an_empty_bank_is_still_a_miss(hints) -> None:  # noqa: ANN001
+    artifact, conds = hints
+    cache = SemanticCache(artifact, run_seed=0)
+    unknown = random_conditions(3, seed=98)
+    assert {cache.lookup(c, 0, 10 * i).outcome for i, c in enumerate(unknown)} == {"miss->default"}
+    assert cache.misses_table().num_rows == len({c.key for c in unknown})  # what gen-hints --top-up reads
+    assert cache.shares()["coverage"] == 0.0
+    from hcrmp_data.rl.stage import misses_table
+
+    assert misses_table(cache.lookups_table()).column("prompt_hash").to_pylist() == \
+        cache.misses_table().column("prompt_hash").to_pylist()
+
+
+def test_preseed_starts_the_bank_with_the_replayed_hints(hints) -> None:  # noqa: ANN001
+    artifact, conds = hints
+    cache = SemanticCache(artifact, run_seed=0, config=CacheConfig(preseed=True))
+    assert len(cache.bank) == len({c.key for c in conds}) and cache.history_id == artifact.id
+    hint = cache.lookup(random_conditions(1, seed=97)[0], 0, 0)
+    assert hint.outcome == "miss->fallback" and hint.source_prompt_hash is not None
+
+
 def test_misses_are_counted_and_fall_back(hints) -> None:  # noqa: ANN001
     artifact, conds = hints
     cache = SemanticCache(artifact, run_seed=0, history=artifact)

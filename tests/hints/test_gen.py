@@ -94,6 +94,31 @@ def test_top_up_fills_misses_into_a_new_version(tmp_path, kb_id) -> None:  # noq
     assert first.artifact.id in json.dumps(lineage)
 
 
+def test_top_up_pools_the_misses_of_several_runs(tmp_path, kb_id) -> None:  # noqa: ANN001
+    first = gen_hints(tmp_path, HintsConfig(), conditions=[write_rollout(tmp_path, random_conditions(6, seed=4),
+                                                                         "train")], kb=kb_id)
+    runs, missed = [], set()
+    for n, seed in enumerate((5, 6)):
+        cache = SemanticCache(first.artifact.id, run_seed=0, home=tmp_path)
+        for i, cond in enumerate(random_conditions(6, seed=seed)):
+            cache.lookup(cond, 0, 10 * i)
+        missed |= set(cache.misses_table().column("prompt_hash").to_pylist())
+        spec = ArtifactSpec(kind="eval", format_version=1, impl_version=1, config={"run": n},
+                            inputs=(first.artifact.id,))
+        runs.append(Store(tmp_path).build(spec, cache.write_tables)[0].id)
+    pooled = gen_hints(tmp_path, HintsConfig(), top_up=runs, kb=kb_id)
+    assert pooled.artifact.inputs[:3] == (first.artifact.id, *runs)
+    assert pooled.summary["new_conditions"] == len(missed) > 0
+    other = gen_hints(tmp_path, HintsConfig(retrieval=False), conditions=[write_rollout(
+        tmp_path, random_conditions(3, seed=7), "other")])
+    spec = ArtifactSpec(kind="eval", format_version=1, impl_version=1, config={"run": "other"},
+                        inputs=(other.artifact.id,))
+    cache = SemanticCache(other.artifact.id, run_seed=0, home=tmp_path)
+    foreign = Store(tmp_path).build(spec, cache.write_tables)[0].id
+    with pytest.raises(HcrmpError, match="different hints"):
+        gen_hints(tmp_path, HintsConfig(), top_up=[runs[0], foreign], kb=kb_id)
+
+
 def test_errors_name_the_fix(tmp_path, rollout_factory) -> None:  # noqa: ANN001
     with pytest.raises(HcrmpError, match="--conditions"):
         gen_hints(tmp_path, HintsConfig(retrieval=False))

@@ -53,8 +53,8 @@ def test_json_shape_and_one_artifact_per_stage(micro: Run) -> None:
     assert Path(doc["path"]) == Store(micro.home).path_for(doc["artifact"])
     assert Path(doc["report"]).is_file() and Path(doc["report"]).parent == Path(doc["path"])
     kinds = {stage: open_artifact(aid, micro.home).kind for stage, aid in doc["artifacts"].items()}
-    expected = {"build-kb": "kb", "rollout/": "rollout", "gen-hints": "hints", "train/": "checkpoint", "eval/": "eval",
-                "report": "report"}
+    expected = {"build-kb": "kb", "rollout/": "rollout", "gen-hints": "hints", "train/": "checkpoint", "top-up/": "hints",
+                "eval/": "eval", "report": "report"}
     for stage, kind in kinds.items():
         assert kind == next(k for prefix, k in expected.items() if stage.startswith(prefix)), stage
     assert set(expected.values()) == set(kinds.values())  # every stage ran

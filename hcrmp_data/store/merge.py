@@ -1,0 +1,89 @@
+"""Merge other stores into this one: how the shards of a profile (``repro --shard i/n``) meet again.
+
+Artifacts are immutable and named by what built them, so merging is copying the ones this store
+lacks. Each is verified (hashes, id) before it is copied, copied into the temp area and renamed into
+place, so a killed merge leaves nothing that looks complete. An id present on both sides is left as
+it is; when its content hash differs (two platforms built it) the merge says so and keeps this side.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hcrmp_data.errors import HcrmpError
+from hcrmp_data.store.store import Store, _make_read_only
+from hcrmp_data.store.writer import fsync_dir
+
+
+@dataclass
+class MergeReport:
+    """What a merge did, per source store."""
+
+    copied: list[str] = field(default_factory=list)  # ids new here
+    same: list[str] = field(default_factory=list)  # ids already here with the same content hash
+    differs: list[str] = field(default_factory=list)  # ids here with another content hash (kept this side's)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"copied": self.copied, "same": self.same, "differs": self.differs}
+
+
+def merge_stores(into: Store, sources: list[str | os.PathLike[str]]) -> MergeReport:
+    """Copy every finished artifact of ``sources`` (homes) that ``into`` lacks; verify each first."""
+    from hcrmp_data.store.verify import check_artifact
+
+    report = MergeReport()
+    stores = [Store(src) for src in sources]
+    for src in stores:
+        if src.root.resolve() == into.root.resolve():
+            raise HcrmpError(f"merge: {src.home} is the target store itself; name other homes")
+        if not src.root.is_dir():
+            raise HcrmpError(f"merge: {src.home} has no artifacts/ folder; is it a hcrmp-data home?")
+    for src in stores:
+        found = src.list()  # oldest first: inputs before the artifacts built from them
+        for artifact in found:
+            if into.exists(artifact.id):
+                theirs = artifact.manifest.get("content_hash")
+                ours = into.open(artifact.id).manifest.get("content_hash")
+                (report.same if theirs == ours else report.differs).append(artifact.id)
+                continue
+
+            def find(input_id: str, src: Store = src) -> Path | None:
+                for store in (src, into):
+                    if store.exists(input_id):
+                        return store.path_for(input_id)
+                return None
+
+            check = check_artifact(artifact.path, find)
+            if check.problems:
+                first = check.problems[0]
+                raise HcrmpError(f"merge: {artifact.path}: {first.file or ''} {first.message}; nothing of it was "
+                                 "copied (rebuild it in its home, or run `hcrmp-data verify` there)")
+            _copy_in(into, artifact.path, artifact.id)
+            report.copied.append(artifact.id)
+    return report
+
+
+def _copy_in(into: Store, path: Path, artifact_id: str) -> None:
+    into.tmp_root.mkdir(parents=True, exist_ok=True)
+    work = into.tmp_root / f".merge-{artifact_id}"
+    if work.exists():  # a killed merge's leftover
+        _make_writable(work)
+        shutil.rmtree(work)
+    shutil.copytree(path, work)
+    _make_writable(work)  # the copy keeps the source's read-only modes; moving a folder needs write on it
+    final = into.path_for(artifact_id)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    os.rename(work, final)
+    fsync_dir(final.parent)
+    _make_read_only(final)
+
+
+def _make_writable(root: Path) -> None:
+    for folder, _, files in os.walk(root):
+        os.chmod(folder, 0o755)
+        for name in files:
+            os.chmod(os.path.join(folder, name), 0o644)

@@ -37,6 +37,7 @@ COPY README.md ./
 COPY hcrmp_data ./hcrmp_data
 COPY kb ./kb
 COPY pipelines ./pipelines
+COPY checkpoints ./checkpoints
 RUN pip install -c constraints.txt --no-deps . \
     && pip check
 

@@ -176,9 +176,11 @@ def register(group: click.Group) -> None:
 
     @group.command("merge")
     @click.argument("sources", nargs=-1, required=True, metavar="SRC_HOME...")
+    @click.option("--allow-missing-inputs", is_flag=True,
+                  help="Accept artifacts whose inputs are in neither home (a partial store, e.g. checkpoints/).")
     @json_option
     @click.pass_obj
-    def merge_command(obj: Context, sources: tuple[str, ...], as_json: bool) -> None:
+    def merge_command(obj: Context, sources: tuple[str, ...], allow_missing_inputs: bool, as_json: bool) -> None:
         """Copy the artifacts of other homes (e.g. the shards of `repro --shard i/n`) into this one.
 
         \b
@@ -191,7 +193,7 @@ def register(group: click.Group) -> None:
         from hcrmp_data.store import Store
         from hcrmp_data.store.merge import merge_stores
 
-        report = merge_stores(Store(obj.home), list(sources))
+        report = merge_stores(Store(obj.home), list(sources), allow_missing_inputs=allow_missing_inputs)
         if as_json:
             emit_json(report.to_dict())
             return

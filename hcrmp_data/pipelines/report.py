@@ -31,7 +31,8 @@ if TYPE_CHECKING:
 
 REPORT_KIND = "report"
 FORMAT_VERSION = 1  # report.md + tables.json + figures/
-IMPL_VERSION = 2  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers)
+IMPL_VERSION = 3  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers,
+# 3: the top-up table)
 REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
@@ -318,6 +319,22 @@ def scm_rows(checkpoints: Sequence[Artifact]) -> list[dict[str, Any]]:
     return rows
 
 
+def top_up_rows(top_ups: Sequence[tuple[str, Artifact]], evals: dict[tuple[str, str], Artifact],
+                base_of: dict[str, str]) -> list[dict[str, Any]]:
+    """Each top-up stage: the hints it extended, how many missed conditions it added (0: the hints stood as
+    they were, no new version), and how many conditions the cell's evaluation still missed."""
+    rows = []
+    for stage, artifact in top_ups:
+        _, scenario, density, *_ = stage.split("/")
+        topped = artifact.id != base_of[stage]
+        ev = evals.get((scenario, density))
+        rows.append({"stage": stage, "base": base_of[stage], "artifact": artifact.id, "topped_up": topped,
+                     "new_conditions": int(artifact.summary.get("new_conditions", 0)) if topped else 0,
+                     "eval": ev.id if ev is not None else None,
+                     "eval_misses": ev.table("misses").num_rows if ev is not None else None})
+    return rows
+
+
 def _curves_png(checkpoints: Sequence[tuple[str, Artifact]], path: Path, dpi: int) -> None:
     """Mean episode return per update against env steps, one line per checkpoint (by stage), one panel per cell."""
     import matplotlib
@@ -531,7 +548,7 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
               hints: Artifact | None, hint_table: list[dict[str, Any]], overall: dict[str, Any],
               evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]],
               swept: list[dict[str, Any]], main_rate: float | None, paper: dict[str, Any] | None = None,
-              claims: list[dict[str, Any]] | None = None) -> str:
+              claims: list[dict[str, Any]] | None = None, top_ups: list[dict[str, Any]] | None = None) -> str:
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
@@ -547,6 +564,16 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
         if paper is not None:
             out += _paper_markdown(paper)
         out += _eval_markdown(evaluated, scm, profile, paper, claims or [])
+        if top_ups:
+            out += ["## Top-up: the conditions training missed, answered before evaluation", "",
+                    "Per training cell, the hints each hint-reading run replayed get the conditions those runs missed "
+                    "(`gen-hints --top-up`); the cell's evaluation replays the new version. 0 new conditions: nothing "
+                    "was missed and the hints stand as they were.", ""]
+            out += _md_table(["stage", "hints replayed in training", "evaluation replays", "new conditions",
+                              "conditions evaluation still missed"], [
+                (r["stage"], f"`{r['base']}`", f"`{r['artifact']}`", r["new_conditions"],
+                 "-" if r["eval_misses"] is None else r["eval_misses"]) for r in top_ups])
+            out += [""]
     if swept:
         out += _sweep_markdown(swept)
     if kb is not None:
@@ -590,7 +617,8 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
     out += ["## Not in this report yet", ""]
     if not evaluated:
         out += ["- Tables 1-3, learning curves and return distributions: this profile runs no train/eval stages."]
-    out += ["- The gen-hints top-up from a run's misses: not a stage of this runner yet."]
+    if "top-up" not in profile.pipeline.stages:
+        out += ["- The top-up from training's misses: this profile has no `top-up` stage."]
     if not swept:
         out += ["- The hallucination sweep: this profile has no `[sweep]` (see `pipelines/hallucination.toml`)."]
     out += [""]
@@ -616,6 +644,11 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
     main = min(rates, key=lambda r: abs(r - profile.hints.surrogate.rate)) if rates else None
     eval_arts = [a for s, a in arts.items() if s.startswith("eval/") and eval_rate.get(s) == main]
     sweep_arts = [(eval_rate[s], a) for s, a in arts.items() if s.startswith("eval/") and rates]
+    top_up_arts = [(s, a) for s, a in arts.items() if s.startswith("top-up/") and (not rates or s.endswith(
+        rate_tag(main)))]
+    top_up_bases = {name: stages[variant.stage] for name, _, variant in profile.top_up_stages()
+                    if variant.stage in stages}
+    top_up_arts = [(s, a) for s, a in top_up_arts if s in top_up_bases]
     paper = load_paper_results()
     config = {"profile": profile.name, "description": profile.pipeline.description,
               "report": dataclasses.asdict(profile.report), "stages": list(stages),
@@ -630,6 +663,8 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         claims = claim_rows(paper, evaluated, overall.get("hallucination_rate")) if evaluated else []
         swept = [{**row, "rate": rate} for rate, art in sweep_arts for row in eval_rows([art])]
         scm = scm_rows(checkpoint_arts)
+        main_evals = {(a.config["scenario"], a.config["density"]): a for a in eval_arts}
+        top_ups = top_up_rows(top_up_arts, main_evals, top_up_bases)
         figures: list[tuple[str, str]] = []
         if swept:
             _sweep_png(swept, writer.path("figures/hallucination_sweep.png"), profile.report.dpi)
@@ -654,10 +689,10 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
             _weights_png(hints_art, writer.path("figures/hint_weights.png"), profile.report.dpi)
             figures.append(("figures/hint_weights.png", f"safety weights of {hints_art.id} by scenario class"))
         text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
-                         figures, swept, main, paper, claims)
+                         figures, swept, main, paper, claims, top_ups)
         writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
         tables = {"profile": profile.name, "stages": stages, "rollouts": rollout_table, "hints": hint_table,
-                  "hints_overall": overall, "eval": evaluated, "scm": scm, "sweep": swept,
+                  "hints_overall": overall, "eval": evaluated, "scm": scm, "sweep": swept, "top_up": top_ups,
                   "paper": {"title": paper["title"], "source": paper["source"], "file": PAPER_FILE,
                             "sha256": config["paper_results"]["sha256"], "claims": claims}}
         writer.write_json(TABLES_FILE, finite_json(tables))

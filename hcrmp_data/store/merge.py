@@ -31,8 +31,12 @@ class MergeReport:
         return {"copied": self.copied, "same": self.same, "differs": self.differs}
 
 
-def merge_stores(into: Store, sources: list[str | os.PathLike[str]]) -> MergeReport:
-    """Copy every finished artifact of ``sources`` (homes) that ``into`` lacks; verify each first."""
+def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missing_inputs: bool = False) -> MergeReport:
+    """Copy every finished artifact of ``sources`` (homes) that ``into`` lacks; verify each first.
+
+    ``allow_missing_inputs``: accept artifacts whose inputs are in neither store (a partial store
+    such as the shipped ``checkpoints/``: checkpoints and their hints, not the rollouts behind those).
+    """
     from hcrmp_data.store.verify import check_artifact
 
     report = MergeReport()
@@ -57,7 +61,7 @@ def merge_stores(into: Store, sources: list[str | os.PathLike[str]]) -> MergeRep
                         return store.path_for(input_id)
                 return None
 
-            check = check_artifact(artifact.path, find)
+            check = check_artifact(artifact.path, find, allow_missing_inputs=allow_missing_inputs)
             if check.problems:
                 first = check.problems[0]
                 raise HcrmpError(f"merge: {artifact.path}: {first.file or ''} {first.message}; nothing of it was "

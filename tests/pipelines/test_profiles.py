@@ -98,3 +98,22 @@ def test_hallucination_sweep_plan(tmp_path: Path) -> None:
         load_profile(_write(tmp_path, text.replace("0.42]", "1.5]")))
     with pytest.raises(ConfigError, match="only the surrogate backend"):
         load_profile(_write(tmp_path, text + '[hints]\nbackend = "openai"\n'))
+
+
+def test_paper_lite_and_paper_cover_what_the_tables_need() -> None:
+    from hcrmp_data.pipelines.runner import Shard
+    from hcrmp_data.rl.methods import METHODS
+
+    main = {"ppo", "mc-ppo", "hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "llm-reward", "vlm-reward",
+            "curriculum-ppo"}
+    for name, seeds in (("paper-lite", 3), ("paper", 5)):
+        profile, _ = load_profile(name)
+        assert len(profile.train.cells()) == 12 and set(profile.train.methods) == main <= set(METHODS)
+        assert len(profile.train.seeds) == seeds
+        assert profile.eval.episodes * seeds >= 100  # paired evaluation episodes per method and cell
+        planned = [s for s, _ in plan(profile)]
+        shards = [[s for s, _ in plan(profile, Shard(i, 12))] for i in range(1, 13)]
+        cell_stages = [s for s in planned if s.startswith(("train/", "top-up/", "eval/"))]
+        owned = [s for part in shards for s in part if s.startswith(("train/", "top-up/", "eval/"))]
+        assert sorted(owned) == sorted(cell_stages)  # every cell stage in exactly one shard
+        assert all("report" not in part for part in shards) and "report" in planned

@@ -323,7 +323,7 @@ def register(group: click.Group) -> None:
                     click.echo(f"       {problem.file + ': ' if problem.file else ''}{problem.message}")
                 for warning in check.warnings:
                     click.echo(f"       warning: {warning}")
-                if check.lock in ("platform-differs", "mismatch"):
+                if check.lock in ("metric-match", "platform-differs", "metric-mismatch", "mismatch"):
                     click.echo(f"       {check.lock_detail}")
             for missing in report.missing:
                 click.echo(f"FAIL {missing}  in the lock but not found")
@@ -332,7 +332,9 @@ def register(group: click.Group) -> None:
                 click.echo(
                     f"lock {report.lock_path}: {len(doc['match']['exact'])} exact match, "
                     f"{len(doc['match']['platform'])} platform-dependent match, "
+                    f"{len(doc['metric_match'])} within the locked metrics on another platform, "
                     f"{len(doc['platform_differs'])} differ on another platform (allowed), "
+                    f"{len(doc['metric_mismatch'])} outside the locked metrics, "
                     f"{len(doc['mismatch'])} mismatch, {len(doc['missing'])} missing"
                 )
             click.echo(f"verified {len(report.checks)} artifact(s): {'all ok' if report.ok else 'FAILED'}")

@@ -5,6 +5,9 @@ manifest's identity fields, the content hash from the file hashes, and each inpu
 with the content hash it had when the artifact was built. A lock file (written by
 ``verify --write-lock``) pins ids and content hashes; comparing to it applies the determinism policy:
 ``exact`` artifacts must match anywhere, ``platform`` artifacts only where the platform key matches.
+Artifacts that carry evaluation metrics (eval artifacts: summary ``metrics`` rows with confidence
+bounds) are also pinned by those numbers: built on another platform, they are compared by metric,
+each value within the locked run's own confidence interval (``metric-match`` / ``metric-mismatch``).
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ from hcrmp_data.store.ids import id_from_manifest, is_artifact_id
 from hcrmp_data.store.store import TMP_DIR, Store
 
 LOCK_VERSION = 1
-LOCK_STATUSES = ("match", "platform-differs", "mismatch", "missing", "unlocked")
+LOCK_STATUSES = ("match", "metric-match", "platform-differs", "metric-mismatch", "mismatch", "missing", "unlocked")
+LOCKED_METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")  # the paper's seven, with their _lo/_hi bounds
 
 
 @dataclass
@@ -56,7 +60,7 @@ class ArtifactCheck:
 
     @property
     def ok(self) -> bool:
-        return not self.problems and self.lock not in ("mismatch", "missing")
+        return not self.problems and self.lock not in ("mismatch", "metric-mismatch", "missing")
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -88,7 +92,9 @@ class VerifyReport:
     def ok(self) -> bool:
         if self.missing or not all(c.ok for c in self.checks):
             return False
-        return not (self.strict_platform and any(c.lock == "platform-differs" for c in self.checks))
+        return not (
+            self.strict_platform and any(c.lock in ("platform-differs", "metric-match") for c in self.checks)
+        )
 
     def failures(self) -> list[str]:
         """One line per failure: ``ID: FILE: problem``."""
@@ -96,7 +102,9 @@ class VerifyReport:
         for check in self.checks:
             for p in check.problems:
                 lines.append(f"{check.id}: {p.file + ': ' if p.file else ''}{p.message}")
-            if check.lock == "mismatch" or (self.strict_platform and check.lock == "platform-differs"):
+            if check.lock in ("mismatch", "metric-mismatch") or (
+                self.strict_platform and check.lock in ("platform-differs", "metric-match")
+            ):
                 lines.append(f"{check.id}: {check.lock_detail}")
         lines.extend(f"{i}: in lock {self.lock_path} but not found" for i in self.missing)
         return lines
@@ -113,14 +121,16 @@ class VerifyReport:
         if self.lock_path is not None:
             groups: dict[str, Any] = {
                 "match": {"exact": [], "platform": []},
+                "metric_match": [],
                 "platform_differs": [],
+                "metric_mismatch": [],
                 "mismatch": [],
                 "unlocked": [],
             }
             for c in self.checks:
                 if c.lock == "match":
                     groups["match"]["exact" if c.determinism == "exact" else "platform"].append(c.id)
-                elif c.lock in ("platform-differs", "mismatch", "unlocked"):
+                elif c.lock in ("metric-match", "platform-differs", "metric-mismatch", "mismatch", "unlocked"):
                     groups[c.lock.replace("-", "_")].append(c.id)
             groups["missing"] = list(self.missing)
             doc["lock"] = {"path": self.lock_path, **groups}
@@ -326,7 +336,37 @@ def lock_document(report: VerifyReport) -> dict[str, Any]:
             "platform": c.platform,
             "files": dict(sorted(c.files.items())),
         }
+        metrics = _metrics(c.path)
+        if metrics:
+            artifacts[c.id]["metrics"] = metrics
     return {"lock_version": LOCK_VERSION, "platform": _platform.fingerprint(), "artifacts": artifacts}
+
+
+def _metrics(path: Path) -> dict[str, dict[str, list[float]]]:
+    """``{method: {metric: [value, lo, hi]}}`` of an artifact whose summary has metrics rows, else {}."""
+    rows = (read_manifest(path).get("summary") or {}).get("metrics")
+    if not isinstance(rows, list):
+        return {}
+    out: dict[str, dict[str, list[float]]] = {}
+    for row in rows:
+        if isinstance(row, dict) and "method" in row:
+            out[str(row["method"])] = {m: [row[m], row[f"{m}_lo"], row[f"{m}_hi"]] for m in LOCKED_METRICS
+                                       if all(isinstance(row.get(k), (int, float)) for k in (m, f"{m}_lo", f"{m}_hi"))}
+    return out
+
+
+def _compare_metrics(locked: dict[str, Any], path: Path) -> list[str]:
+    """What falls outside the locked confidence intervals ([] when every locked value is within)."""
+    now = _metrics(path)
+    out = []
+    for method, values in sorted(locked.items()):
+        for metric, (_, lo, hi) in sorted(values.items()):
+            got = now.get(method, {}).get(metric)
+            if got is None:
+                out.append(f"{method} {metric} missing")
+            elif not lo - 1e-9 <= got[0] <= hi + 1e-9:
+                out.append(f"{method} {metric} {got[0]:.4g} outside the locked CI [{lo:.4g}, {hi:.4g}]")
+    return out
 
 
 def write_lock(report: VerifyReport, path: Path) -> Path:
@@ -382,12 +422,19 @@ def compare_to_lock(report: VerifyReport, lock: dict[str, Any], lock_path: str) 
         )
         which = f"file {changed[0]}" if changed else "content hash"
         if check.determinism == "platform" and entry.get("platform_key") != check.platform_key:
-            check.lock = "platform-differs"
             difference = _platform.describe_difference(entry.get("platform") or {}, check.platform)
+            check.lock = "platform-differs"
             check.lock_detail = (
                 f"{which} differs from the lock, as allowed for a platform-dependent stage built on another "
                 f"platform ({difference})"
             )
+            if entry.get("metrics"):
+                outside = _compare_metrics(entry["metrics"], check.path)
+                check.lock = "metric-mismatch" if outside else "metric-match"
+                check.lock_detail = (
+                    f"built on another platform ({difference}); its metrics, compared with the lock's: "
+                    + ("; ".join(outside[:3]) if outside else "every one within the locked confidence interval")
+                )
         else:
             check.lock = "mismatch"
             reason = "an exact stage" if check.determinism == "exact" else "same platform key"

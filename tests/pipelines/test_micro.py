@@ -53,8 +53,8 @@ def test_json_shape_and_one_artifact_per_stage(micro: Run) -> None:
     assert Path(doc["path"]) == Store(micro.home).path_for(doc["artifact"])
     assert Path(doc["report"]).is_file() and Path(doc["report"]).parent == Path(doc["path"])
     kinds = {stage: open_artifact(aid, micro.home).kind for stage, aid in doc["artifacts"].items()}
-    expected = {"build-kb": "kb", "rollout/": "rollout", "gen-hints": "hints", "train/": "checkpoint", "top-up/": "hints",
-                "eval/": "eval", "report": "report"}
+    expected = {"build-kb": "kb", "rollout/": "rollout", "gen-hints": "hints", "train/": "checkpoint",
+                "top-up/": "hints", "eval/": "eval", "report": "report"}
     for stage, kind in kinds.items():
         assert kind == next(k for prefix, k in expected.items() if stage.startswith(prefix)), stage
     assert set(expected.values()) == set(kinds.values())  # every stage ran
@@ -142,9 +142,9 @@ def test_micro_reproduces_its_lock(micro: Run) -> None:
     assert result.exit_code == 0 and doc["ok"], (
         f"micro no longer reproduces {LOCK.name}: {doc['failures'][:3]}; if a stage changed its output on purpose, "
         f"regenerate the lock: {REGENERATE}")
-    assert not lock["missing"] and not lock["unlocked"] and not lock["mismatch"]
-    assert len(lock["match"]["exact"]) + len(lock["match"]["platform"]) + len(lock["platform_differs"]) == len(
-        micro.doc["artifacts"])
+    assert not lock["missing"] and not lock["unlocked"] and not lock["mismatch"] and not lock["metric_mismatch"]
+    assert len(lock["match"]["exact"]) + len(lock["match"]["platform"]) + len(lock["platform_differs"]) + len(
+        lock["metric_match"]) == len(set(micro.doc["artifacts"].values()))
 
 
 def test_killed_run_resumes_to_the_same_artifacts(tmp_path: Path) -> None:

@@ -172,6 +172,30 @@ def test_platform_dependent_artifacts_may_differ_on_another_platform(store: Stor
     assert len(strict.failures()) == 2
 
 
+def test_evaluations_on_another_platform_are_compared_by_metric(store: Store, tmp_path: Path) -> None:
+    row = {"method": "hcrmp", "SR": 60.0, "SR_lo": 40.0, "SR_hi": 80.0, "CR": 20.0, "CR_lo": 5.0, "CR_hi": 35.0}
+
+    def build_eval(writer: ArtifactWriter) -> None:
+        _build(writer)
+        writer.set_summary({"metrics": [row]})
+
+    ev, _ = store.build(spec("tst_eval", config={"episodes": 20}), build_eval)
+    pinned = lock_document(verify(None, store))
+    assert pinned["artifacts"][ev.id]["metrics"] == {"hcrmp": {"SR": [60.0, 40.0, 80.0], "CR": [20.0, 5.0, 35.0]}}
+    entry = pinned["artifacts"][ev.id]
+    entry["content_hash"], entry["platform_key"] = "sha256:" + "1" * 64, "f" * 16  # as if built elsewhere
+    for locked_sr, expected in ((55.0, "metric-match"), (90.0, "metric-mismatch")):
+        entry["metrics"]["hcrmp"]["SR"] = [locked_sr, locked_sr - 10, locked_sr + 10]
+        lock = tmp_path / f"lock-{locked_sr}.json"
+        lock.write_text(json.dumps(pinned))
+        report = verify(None, store, lock=lock)
+        check = next(c for c in report.checks if c.id == ev.id)
+        assert check.lock == expected, check.lock_detail
+        assert report.ok == (expected == "metric-match")
+        assert report.to_dict()["lock"][expected.replace("-", "_")] == [ev.id]
+    assert "SR 60 outside the locked CI [80, 100]" in check.lock_detail
+
+
 def test_lock_is_not_written_for_a_failing_store_and_bad_locks_are_explained(
     store: Store, tmp_path: Path
 ) -> None:

@@ -1,4 +1,5 @@
-"""Episode logs for people: MCAP files Foxglove opens, and bird's-eye renders (PNG, GIF) for reports.
+"""Episode logs for people: MCAP files Foxglove opens, bird's-eye renders (PNG, GIF) for reports, and
+Minari datasets for offline-RL users (``export_minari``, the ``minari`` extra).
 
 Both read a rollout artifact (its ``steps``, ``agents``, ``conditions`` and ``episodes`` tables), the
 scenario's network for the lanes, and, when one exists, a hints artifact built from the rollout.
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 from hcrmp_data.export.episodes import EpisodeData, load_episodes
 from hcrmp_data.export.mcap_log import McapResult, export_mcap
+from hcrmp_data.export.minari_dataset import MinariResult, export_minari
 from hcrmp_data.export.render import RenderResult, render_episode
 
-__all__ = ["EpisodeData", "McapResult", "RenderResult", "export_mcap", "load_episodes", "render_episode"]
+__all__ = ["EpisodeData", "McapResult", "MinariResult", "RenderResult", "export_mcap", "export_minari", "load_episodes",
+           "render_episode"]

@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: repro drive test lint bench networks clean
+.PHONY: repro drive test lint bench networks reference clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -33,6 +33,9 @@ bench: $(STAMP)
 
 networks: $(STAMP)  ## rebuild the shipped SUMO networks from their plain XML with netconvert
 	$(BIN)/python -m hcrmp_data.sim.networks
+
+reference: $(STAMP)  ## rerun the smoke profile: ship its checkpoints to checkpoints/ and pin it in pipelines/smoke.lock
+	$(BIN)/python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock
 
 clean:
 	rm -rf $(VENV)

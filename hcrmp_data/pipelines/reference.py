@@ -8,7 +8,8 @@ found instead of trained::
     hcrmp-data --home H merge --allow-missing-inputs checkpoints
     hcrmp-data --home H repro --profile smoke        # rollouts, top-up, eval, report; no training
 
-Write it with ``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints``.
+Write it (and the profile's lock file from the same run) with ``make reference``, i.e.
+``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``.
 """
 
 from __future__ import annotations
@@ -68,12 +69,19 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="smoke")
     parser.add_argument("--out", default="checkpoints")
+    parser.add_argument("--lock", default=None, help="also pin every artifact of the run in this lock file")
     args = parser.parse_args(argv)
     profile, _ = load_profile(args.profile)
     with tempfile.TemporaryDirectory() as home:
         result = run_profile(home, profile)
         ids = ship(home, result.artifacts, profile.name, args.out)
-    print(f"shipped {len(ids)} artifacts of profile {profile.name} into {args.out}")
+        if args.lock:
+            from hcrmp_data.store.verify import verify, write_lock
+
+            write_lock(verify(home, Store(home)), Path(args.lock))
+        _make_writable(Path(home))
+    print(f"shipped {len(ids)} artifacts of profile {profile.name} into {args.out}"
+          + (f"; wrote {args.lock}" if args.lock else ""))
 
 
 if __name__ == "__main__":

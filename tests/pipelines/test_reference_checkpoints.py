@@ -16,7 +16,7 @@ from hcrmp_data.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints"
-REGENERATE = "python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints"
+REGENERATE = "make reference"
 
 
 def _invoke(home: Path, *args: str) -> dict:
@@ -60,3 +60,13 @@ def test_a_shipped_checkpoint_evaluates_without_training(home: Path) -> None:
     hcrmp = index["checkpoints"]["train/hcrmp/trilemma/medium/seed0"]
     doc = _invoke(home, "eval", "--checkpoint", hcrmp, "--episodes", "1")
     assert doc["metrics"][0]["method"] == "hcrmp" and doc["metrics"][0]["episodes"] == 1
+
+
+def test_smoke_lock_pins_the_run_that_shipped_them() -> None:
+    lock = json.loads((ROOT / "pipelines" / "smoke.lock").read_text())
+    index = json.loads((SHIPPED / INDEX_FILE).read_text())
+    pinned = {aid for aid, entry in lock["artifacts"].items() if entry["kind"] == "checkpoint"}
+    assert pinned == set(index["checkpoints"].values()), f"regenerate both with {REGENERATE}"
+    for aid in pinned:
+        manifest = json.loads((Store(SHIPPED).path_for(aid) / "manifest.json").read_text())
+        assert manifest["content_hash"] == lock["artifacts"][aid]["content_hash"]

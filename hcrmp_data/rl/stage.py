@@ -194,25 +194,10 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
     return StageResult(artifact, created, dict(artifact.summary))
 
 
-REFLECTION_RULE = "outcome-multiplicative/1"
-REFLECTION_RATE = 1.0  # w_i <- w_i * (1 + rate * feedback_i), renormalised
-
-
-def reflect_weights(weights: np.ndarray, outcomes: dict[str, int]) -> tuple[np.ndarray, dict[str, float]]:
-    """The surrogate reflection step: revise reward weights ``[N, 3]`` from training outcomes.
-
-    Feedback per component: safety gets the share of episodes that ended in a collision or off the
-    road, efficiency the share that timed out, comfort nothing; each weight grows by
-    ``1 + REFLECTION_RATE * feedback`` and the rows are renormalised onto the simplex. A run that
-    crashes a lot weighs safety up, one that dawdles weighs efficiency up; a successful one keeps
-    its weights.
-    """
-    n = max(sum(outcomes.values()), 1)
-    feedback = {"safety": (outcomes.get("collision", 0) + outcomes.get("off_road", 0)) / n,
-                "efficiency": outcomes.get("timeout", 0) / n, "comfort": 0.0}
-    g = np.array([feedback[c] for c in COMPONENTS])
-    w = np.asarray(weights, np.float64) * (1.0 + REFLECTION_RATE * g)
-    return w / w.sum(axis=1, keepdims=True), feedback
+def reflect_weights(weights: np.ndarray, factors: dict[str, float]) -> np.ndarray:
+    """Reward weights ``[N, 3]`` times the reflection's per-component factors, renormalised onto the simplex."""
+    w = np.asarray(weights, np.float64) * np.array([factors[c] for c in COMPONENTS])
+    return w / w.sum(axis=1, keepdims=True)
 
 
 def reflect_hints(home: str | Path, hints: Artifact, checkpoint: Artifact, round_: int) -> Artifact:
@@ -224,18 +209,21 @@ def reflect_hints(home: str | Path, hints: Artifact, checkpoint: Artifact, round
     import pyarrow as pa
 
     import hcrmp_data.hints.schemas  # noqa: F401  (the hints table schema checks the rows)
+    from hcrmp_data.hints.reflection import RULE, RULE_RATE, backend_of, reflect
     from hcrmp_data.store import ArtifactSpec, Store
 
     outcomes = dict(checkpoint.summary.get("outcomes") or {})
     table = hints.table("hints")
     parsed = np.asarray(table.column("parsed").to_pylist(), dtype=bool)
     old = np.array([[np.nan if v is None else v for v in table.column(c).to_pylist()] for c in COMPONENTS]).T
-    new, feedback = reflect_weights(np.where(parsed[:, None], old, 1.0), outcomes)
+    mean = {c: float(np.mean(old[parsed, j])) if parsed.any() else 1.0 / 3 for j, c in enumerate(COMPONENTS)}
+    answer = reflect(backend_of(dict(hints.config)), outcomes, mean, round_)
+    new = reflect_weights(np.where(parsed[:, None], old, 1.0), answer.factors)
     for j, c in enumerate(COMPONENTS):
         values = [float(new[i, j]) if parsed[i] else None for i in range(len(parsed))]
         table = table.set_column(table.schema.get_field_index(c), c, pa.array(values, pa.float64()))
-    reflection = {"round": round_, "rule": REFLECTION_RULE, "rate": REFLECTION_RATE, "of": hints.id,
-                  "checkpoint": checkpoint.id, "outcomes": outcomes, "feedback": feedback}
+    reflection = {"round": round_, "rule": RULE, "rate": RULE_RATE, "of": hints.id, "checkpoint": checkpoint.id,
+                  "outcomes": outcomes, **answer.to_dict()}
     config = {**hints.config, "reflection": reflection}
     inputs = (hints.id, checkpoint.id, *(i for i in hints.inputs if i.startswith("kb-")))
     spec = ArtifactSpec(kind="hints", format_version=HINTS_FORMAT, impl_version=1, config=config, inputs=inputs,

@@ -230,5 +230,8 @@ def test_llm_reward_reflection_rounds_version_the_hints(base: dict[str, Any], tm
     revised = open_artifact(rounds[1]["hints"], home)
     assert revised.kind == "hints" and revised.inputs[:2] == (base["hints"], rounds[0]["checkpoint"])
     assert revised.config["reflection"]["round"] == 1 and doc["artifact"] == rounds[1]["checkpoint"]
+    reflection = revised.config["reflection"]
+    assert reflection["backend"] == "surrogate" and reflection["status"] == "ok"  # the backend answered
+    assert set(reflection["factors"]) == {"safety", "efficiency", "comfort"} and reflection["prompt_sha256"]
     final = open_artifact(doc["artifact"], home)
     assert final.inputs[0] == revised.id  # the last round trained on the revised version

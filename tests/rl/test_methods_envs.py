@@ -243,13 +243,15 @@ def test_fast_collection_path_is_bitwise_the_distribution_path() -> None:
 
 
 def test_reflection_rule_moves_weight_to_what_failed() -> None:
+    from hcrmp_data.hints.reflection import feedback_shares, rule_factors
     from hcrmp_data.rl.stage import reflect_weights
 
     w = np.array([[0.4, 0.4, 0.2]])
-    crashed, fb = reflect_weights(w, {"collision": 3, "off_road": 1, "success": 0, "timeout": 0})
-    assert fb == {"safety": 1.0, "efficiency": 0.0, "comfort": 0.0}
+    crashed_outcomes = {"collision": 3, "off_road": 1, "success": 0, "timeout": 0}
+    assert feedback_shares(crashed_outcomes) == {"safety": 1.0, "efficiency": 0.0, "comfort": 0.0}
+    crashed = reflect_weights(w, rule_factors(crashed_outcomes))
     assert crashed[0, 0] > 0.4 and np.isclose(crashed.sum(), 1.0)
-    slow, _ = reflect_weights(w, {"timeout": 2, "success": 2})
+    slow = reflect_weights(w, rule_factors({"timeout": 2, "success": 2}))
     assert slow[0, 1] > 0.4 > slow[0, 0]
-    same, _ = reflect_weights(w, {"success": 5})
+    same = reflect_weights(w, rule_factors({"success": 5}))
     np.testing.assert_allclose(same, w)

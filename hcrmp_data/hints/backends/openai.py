@@ -40,6 +40,14 @@ class OpenAIBackend:
         self._lock = threading.Lock()
 
     def complete(self, requests: Sequence[Request]) -> list[Reply]:
+        """One chat completion per hint request, ``concurrency`` at a time, replies in request order."""
+        return self._post_all([(r.prompt, r.seed) for r in requests])
+
+    def chat(self, prompt: str, seed: int) -> Reply:
+        """One chat completion of ``prompt`` (llm-reward's reflection step), with the same retries."""
+        return self._post_all([(prompt, seed)])[0]
+
+    def _post_all(self, prompts: Sequence[tuple[str, int]]) -> list[Reply]:
         import httpx
 
         from hcrmp_data.hints.prompts import messages
@@ -53,14 +61,14 @@ class OpenAIBackend:
                               max_keepalive_connections=self.config.concurrency)
         with httpx.Client(timeout=self.config.timeout_s, limits=limits, headers=headers) as client:
 
-            def one(request: Request) -> Reply:
-                body = {"model": self.config.model, "messages": messages(request.prompt),
-                        "temperature": self.temperature, "max_tokens": self.config.max_tokens, "n": 1,
-                        "seed": request.seed}
+            def one(item: tuple[str, int]) -> Reply:
+                prompt, seed = item
+                body = {"model": self.config.model, "messages": messages(prompt), "temperature": self.temperature,
+                        "max_tokens": self.config.max_tokens, "n": 1, "seed": seed}
                 return self._call(client, url, body, key)
 
             with ThreadPoolExecutor(max_workers=self.config.concurrency) as pool:
-                return list(pool.map(one, requests))
+                return list(pool.map(one, prompts))
 
     def _call(self, client: Any, url: str, body: dict[str, Any], key: str | None) -> Reply:
         import httpx

@@ -26,7 +26,7 @@ import numpy as np
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.paths import logs_dir, resolve_home
 from hcrmp_data.sim import kinematics, observation
-from hcrmp_data.sim.geometry import box_overlap, road_geometry, visible_mask
+from hcrmp_data.sim.geometry import box_overlap, road_geometry, visible_targets
 from hcrmp_data.sim.metrics import EpisodeMetrics
 from hcrmp_data.sim.networks import net_path
 from hcrmp_data.sim.rewards import DEFAULT_WEIGHTS, RewardWeights, components
@@ -310,15 +310,19 @@ class HcrmpDrivingEnv(gym.Env):
                 hits.append(i)
         in_range.sort()
         visible_rows: list[int] = []
+        sight_lines: tuple | None = None
         if in_range:
-            # sight lines for the 2K nearest agents, against every box nearer than the farthest of them
+            # sight lines for the 2K nearest agents, against every box nearer than the farthest of them;
+            # the observation needs only the K nearest visible ones: the rest waits until asked for
             candidates = in_range[: _CANDIDATES_PER_SLOT * self.max_agents]
             reach = candidates[-1][0]
             occluders = [i for _, i in candidates]
             occluders += [i for d, i in in_range[len(candidates):] if d - rows[i][3] <= reach]
-            boxes = np.array([rows[i][:5] for i in occluders])
-            seen = visible_mask((eye_x, eye_y), boxes[: len(candidates)], boxes, targets_lead_occluders=True)
-            visible_rows = [i for (_, i), v in zip(candidates, seen.tolist(), strict=True) if v]
+            boxes = [rows[i] for i in occluders]
+            seen = visible_targets((eye_x, eye_y), boxes, len(candidates), enough=self.max_agents)
+            visible_rows = [i for (_, i), v in zip(candidates, seen, strict=False) if v]
+            if len(seen) < len(candidates):
+                sight_lines = ((eye_x, eye_y), boxes, occluders[: len(candidates)], len(seen))
         slots = [rows[i] for i in visible_rows[: self.max_agents]]
         feats = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading, lane_pos.offset,
                                            slots)
@@ -343,7 +347,8 @@ class HcrmpDrivingEnv(gym.Env):
             rows=rows,
             ids=ids,
             parked_offset=lo,
-            visible_rows=visible_rows,
+            nearest_visible=visible_rows,
+            sight_lines=sight_lines,
         )
         if self.observation_mode == "vector+bev":
             frame["bev"] = self._bev(frame["boxes"], frame["kinds"], frame["visible"])
@@ -386,8 +391,9 @@ def _agent_name(sumo_ids: list[str], n_sumo: int, parked_offset: int, row: int, 
 
 
 class _Frame(dict):
-    """The last step's agents. Array views (boxes, kinds, visible, vel) are built only when asked for:
-    by the renderer, the bird's-eye raster, rollouts and tests, never on the plain vector path."""
+    """The last step's agents. Array views (boxes, kinds, visible, vel) and the visibility of candidates
+    beyond the K nearest visible ones are worked out only when asked for: by the renderer, the
+    bird's-eye raster, rollouts and tests, never on the plain vector path."""
 
     def __missing__(self, key: str) -> Any:
         rows = self["rows"]
@@ -400,6 +406,12 @@ class _Frame(dict):
         elif key == "visible":
             value = np.zeros(len(rows), dtype=bool)
             value[self["visible_rows"]] = True
+        elif key == "visible_rows":  # every visible candidate: the nearest ones, then those not yet decided
+            value = self["nearest_visible"]
+            if self["sight_lines"] is not None:
+                eye, boxes, targets, start = self["sight_lines"]
+                rest = visible_targets(eye, boxes, len(targets), start=start)
+                value = value + [i for i, v in zip(targets[start:], rest, strict=True) if v]
         elif key == "bev":
             value = None
         else:

@@ -10,8 +10,10 @@ from +x. A box is (cx, cy, heading, half_length, half_width) around its centre.
 
 from __future__ import annotations
 
+import bisect
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -94,6 +96,141 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
         own = np.arange(n)
         blocked[own, :, own] = False
     return ~blocked.any(2).all(1)
+
+
+_SHRINK = 0.05  # m: visible_mask shrinks occluders so that a grazing sight line does not count
+_SLACK = 1e-6  # m (m^2 for the third axis): margins nearer zero than this go to visible_mask itself
+_GROW = 1e-6  # relative and absolute growth of the bounding circles and angles used to cull occluders
+
+
+def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], n_targets: int, *,
+                    start: int = 0, enough: int | None = None) -> list[bool]:
+    """``visible_mask(eye, boxes[:n_targets], boxes, targets_lead_occluders=True)[start:]``, bit for bit,
+    in plain Python. With ``enough`` the list may stop early: at the target that makes ``enough`` visible.
+
+    ``boxes`` are rows whose first five values are a box (more values are ignored). The same
+    separating-axis test as ``visible_mask``, with shortcuts that cannot change its answer: a target is
+    tested only against occluders whose bounding circle is nearer than its own far side and overlaps it
+    in angle from the eye; a target stops at its first clear sight line and a sight line at its first
+    blocker; boxes at heading 0 (all of SUMO's straight-road traffic) skip the rotation. Where a margin
+    of the test is within ``_SLACK`` of zero, where two roundings of the same arithmetic could disagree,
+    the question goes to ``visible_mask`` itself: the answer is always its answer.
+    """
+    ex, ey = eye
+    cos, sin, hypot, atan2, asin = math.cos, math.sin, math.hypot, math.atan2, math.asin
+    eps = _SLACK
+    grow = 1.0 + _GROW
+    pi = math.pi
+    # per box: the bounding circle's reach (near, far) and angular interval (lo, hi) seen from the eye
+    # (everything when the eye is inside it or the interval wraps round behind the eye), and the
+    # test's terms: centre (rx, ry), shrunk half sizes (a, w), for a rotated box (cos, sin, eye in its frame)
+    circles = []
+    tests = []
+    for j, b in enumerate(boxes):
+        rx = b[0] - ex
+        ry = b[1] - ey
+        d = hypot(rx, ry)
+        r = hypot(b[3], b[4]) * grow + _GROW
+        if d > r:
+            th = atan2(ry, rx)
+            al = asin(r / d) * grow + _GROW
+            lo, hi = th - al, th + al
+            if lo < -pi or hi > pi:
+                lo, hi = -math.inf, math.inf
+        else:
+            lo, hi = -math.inf, math.inf
+        circles.append((d - r, lo, hi, j, d + r))
+        a = b[3] - _SHRINK
+        w = b[4] - _SHRINK
+        h = b[2]
+        if h == 0.0:
+            tests.append((rx, ry, a, w, rx - a - eps, rx + a + eps, ry - w - eps, ry + w + eps, None))
+        else:
+            c, s = cos(h), sin(h)
+            tests.append((rx, ry, a, w, 0.0, 0.0, 0.0, 0.0, (c, s, -(rx * c + ry * s), rx * s - ry * c)))
+    by_near = sorted(circles)
+    nears = [c[0] for c in by_near]
+    out: list[bool] = []
+    found = 0
+    for t in range(start, n_targets):
+        _, t_lo, t_hi, _, t_far = circles[t]
+        cands = [j for _, lo, hi, j, _ in by_near[: bisect.bisect_right(nears, t_far)] if lo <= t_hi and hi >= t_lo]
+        cands.remove(t)  # a target never hides itself
+        if cands:
+            seen = _sees_target(boxes[t], tests[t][0], tests[t][1], [tests[j] for j in cands])
+            if seen is None:
+                return _visible_mask_rows(eye, boxes, n_targets)[start:]  # too close to call: the kernel decides
+        else:
+            seen = True
+        out.append(seen)
+        if seen:
+            found += 1
+            if found == enough:
+                break
+    return out
+
+
+def _sees_target(box: Sequence[float], tx: float, ty: float, occluders: list[tuple]) -> bool | None:
+    """Whether any sight line from the eye (the origin) to the box's centre or corners (the box's centre
+    is at (tx, ty) from the eye) is clear of every occluder (``visible_targets``'s test terms); None
+    when a margin is too small to tell."""
+    eps = _SLACK
+    hl, hw, h = box[3], box[4], box[2]
+    if h == 0.0:
+        points = ((tx, ty), (tx + hl, ty + hw), (tx - hl, ty + hw), (tx - hl, ty - hw), (tx + hl, ty - hw))
+    else:
+        c, s = math.cos(h), math.sin(h)
+        lc, ls, wc, ws = hl * c, hl * s, hw * c, hw * s
+        points = ((tx, ty), (tx + lc - ws, ty + ls + wc), (tx - lc - ws, ty - ls + wc),
+                  (tx - lc + ws, ty - ls - wc), (tx + lc + ws, ty + ls - wc))
+    for px, py in points:
+        apx = abs(px)
+        apy = abs(py)
+        for o in occluders:
+            rx, ry, a, w, x0, x1, y0, y1, rot = o
+            if rot is None:  # visible_mask's three margins at heading 0 (the third times 2)
+                s3 = a * apy + w * apx - abs(px * ry - py * rx)
+                if s3 < -eps:
+                    continue
+                if px < 0.0:
+                    s1 = min(x1 - px, 0.0 - x0) - eps
+                else:
+                    s1 = min(x1 - 0.0, px - x0) - eps
+                if s1 < -eps:
+                    continue
+                if py < 0.0:
+                    s2 = min(y1 - py, 0.0 - y0) - eps
+                else:
+                    s2 = min(y1 - 0.0, py - y0) - eps
+            else:
+                c, s, eox, eoy = rot
+                hx = 0.5 * (px * c + py * s)
+                hy = 0.5 * (py * c - px * s)
+                mx = eox + hx
+                my = eoy + hy
+                s3 = a * abs(hy) + w * abs(hx) - abs(mx * hy - my * hx)
+                if s3 < -eps:
+                    continue
+                s1 = a + abs(hx) - abs(mx)
+                if s1 < -eps:
+                    continue
+                s2 = w + abs(hy) - abs(my)
+            if s2 < -eps:
+                continue
+            if s1 > eps and s2 > eps and s3 > eps:  # blocked: try this occluder first for the next sight line
+                if occluders[0] is not o:
+                    occluders.remove(o)
+                    occluders.insert(0, o)
+                break
+            return None
+        else:
+            return True
+    return False
+
+
+def _visible_mask_rows(eye: tuple[float, float], boxes: Sequence[Sequence[float]], n_targets: int) -> list[bool]:
+    arr = np.array([b[:5] for b in boxes], dtype=np.float64).reshape(-1, 5)
+    return visible_mask(eye, arr[:n_targets], arr, targets_lead_occluders=True).tolist()
 
 
 @dataclass(frozen=True)

@@ -33,13 +33,14 @@ if TYPE_CHECKING:
 
 KB_KIND = "kb"
 FORMAT_VERSION = 1  # layout: index.faiss + passages table + config keys below
-IMPL_VERSION = 2  # bump when this module changes the vectors or rows it writes for the same config
+IMPL_VERSION = 3  # bump when this module changes the vectors or rows it writes for the same config
 # impl 2: the spec records the ranking (fused BM25 + rule clusters for minilm) and the query normaliser
+# impl 3: passages carry doc2query questions (embedded, a `questions` column); BM25 reads glossed queries
 INDEX_FILE = "index.faiss"
 PASSAGES_TABLE = "passages"
 INDEX_TYPE = "IndexFlatIP"
 THREADS = 1  # torch and FAISS threads while embedding and indexing
-DOCUMENT_TEMPLATE = "situation+text+tags-v1"  # what is embedded per passage (see passage_document)
+DOCUMENT_TEMPLATE = "situation+text+tags+questions-v2"  # what is embedded per passage (see passage_document)
 BUILD_COMMAND = "hcrmp-data build-kb"
 QUERY_NORMALISER = "words+no-speed-figures-v2"  # what normalise_query does (recorded in the spec)
 _SPEED_FIGURE = re.compile(r"\(?\b\d+(?:\.\d+)?\s?(?:km/h|kph|mph)\)?", re.IGNORECASE)
@@ -76,14 +77,16 @@ class BuildResult:
 
 
 def passage_document(passage: Passage) -> str:
-    """The text embedded for a passage: its situation, its rule, then its topic tags in words.
+    """The text embedded (and BM25-indexed) for a passage: situation, rule, topic tags, questions.
 
-    Queries describe situations while rules read like law; the plain-language situation line and the
-    curated tags ("return gap", "blind spot") are document expansion that bridges the two registers.
+    Queries describe situations while rules read like law; the plain-language situation line, the
+    curated tags ("return gap", "blind spot") and the questions the passage answers (doc2query,
+    written from the passage) are document expansion that bridges the two registers.
     """
     topics = ", ".join(tag.replace("_", " ") for tag in passage.tags)
     lead = f"{passage.situation} " if passage.situation else ""
-    return f"{lead}{passage.text} Topics: {topics}."
+    tail = f" Questions: {' '.join(passage.questions)}" if passage.questions else ""
+    return f"{lead}{passage.text} Topics: {topics}.{tail}"
 
 
 def normalise_query(text: str) -> str:
@@ -145,6 +148,7 @@ def passages_table(passages: tuple[Passage, ...]) -> pa.Table:
         "id": pa.array([p.id for p in passages], type=pa.string()),
         "text": pa.array([p.text for p in passages], type=pa.string()),
         "situation": pa.array([p.situation for p in passages], type=pa.string()),
+        "questions": pa.array([list(p.questions) for p in passages], type=pa.list_(pa.string())),
         "source": pa.array([p.source for p in passages], type=pa.string()),
         "provision": pa.array([p.provision for p in passages], type=pa.string()),
         "jurisdiction": pa.array([p.jurisdiction for p in passages], type=pa.string()),

@@ -29,6 +29,8 @@ FIELDS: dict[str, str] = {
     "id": "stable id: topic prefix, dash, three digits, e.g. 'ovt-012'; never reuse a retired id",
     "text": "the rule restated in this project's own words (40 to 900 characters, never a quotation)",
     "situation": "optional: when the rule applies, in a driver's plain words (at most 200 characters)",
+    "questions": "optional: 1 to 4 questions a driver or planner would ask that this passage answers, written "
+    "from the passage itself (doc2query; each at most 160 characters)",
     "source": "the public instrument restated, e.g. 'UK Highway Code'",
     "provision": "article/rule/section within the source, or its section topic where unsure",
     "jurisdiction": "where the source applies: international, un, eu, uk, de, fr, cn, jp, us, au, project",
@@ -55,7 +57,8 @@ JURISDICTIONS: tuple[str, ...] = (
 PASSAGES_DIR = "passages"
 MIN_TEXT, MAX_TEXT = 40, 900  # MiniLM reads 256 word pieces (~1000 characters); longer text is cut off
 MAX_SITUATION = 200
-OPTIONAL_FIELDS = ("situation",)
+MAX_QUESTIONS, MAX_QUESTION = 4, 160  # questions per passage, characters per question
+OPTIONAL_FIELDS = ("situation", "questions")
 _ID_RE = re.compile(r"^[a-z]{2,5}-\d{3}$")
 _TAG_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -78,6 +81,7 @@ class Passage:
     scenarios: tuple[str, ...]  # subset of SCENARIOS, in SCENARIOS order
     prior: WeightPrior  # bounds on the critic weights
     situation: str = ""  # when the rule applies, in plain words ("" when not given)
+    questions: tuple[str, ...] = ()  # questions the passage answers, from its own content (doc2query)
 
     def to_record(self) -> dict[str, Any]:
         """The JSON form (one corpus line); ``prior`` holds only the bounded attributes."""
@@ -94,6 +98,8 @@ class Passage:
         }
         if self.situation:
             record["situation"] = self.situation
+        if self.questions:
+            record["questions"] = list(self.questions)
         return record
 
 
@@ -199,6 +205,20 @@ def parse_passage(obj: Any, where: str) -> Passage:
                 f"{where}: field 'situation': {len(situation)} characters, at most {MAX_SITUATION}; "
                 "describe the situation in one short sentence"
             )
+    questions: list[str] = []
+    if "questions" in obj:
+        questions = [" ".join(q.split()) for q in _string_list(obj, "questions", where)]
+        if len(questions) > MAX_QUESTIONS:
+            raise CorpusError(
+                f"{where}: field 'questions': {len(questions)} questions, at most {MAX_QUESTIONS}; keep the ones "
+                "that say best what the passage answers"
+            )
+        for question in questions:
+            if not question or len(question) > MAX_QUESTION:
+                raise CorpusError(
+                    f"{where}: field 'questions': {question[:40]!r} has {len(question)} characters, expected "
+                    f"1 to {MAX_QUESTION}; ask one short question"
+                )
     jurisdiction = _string(obj, "jurisdiction", where)
     if jurisdiction not in JURISDICTIONS:
         raise CorpusError(f"{where}: field 'jurisdiction': {jurisdiction!r} is not one of {', '.join(JURISDICTIONS)}")
@@ -228,6 +248,7 @@ def parse_passage(obj: Any, where: str) -> Passage:
         scenarios=tuple(s for s in SCENARIOS if s in scenarios),
         prior=prior,
         situation=situation,
+        questions=tuple(dict.fromkeys(questions)),
     )
 
 

@@ -3,7 +3,9 @@
 Fused ranking (what ``--embedder minilm`` means since KB impl 2; ``minilm-dense`` is the plain cosine):
 
 1. dense: cosine of the MiniLM query vector with every passage vector (float64 from the float32 index);
-2. lexical: BM25 over the same passage documents (``hcrmp_data.kb.lexical``);
+2. lexical: BM25 over the same passage documents (``hcrmp_data.kb.lexical``), for the query with the
+   glosses of its condition codes appended (``query_expansion``, ``hcrmp_data.kb.thesaurus``; the
+   dense half embeds the query without them);
 3. fusion: ``base = (1 - a) * z(dense) + a * z(lexical)``, each z-scored over the passages for that
    query (so the two scales meet; a query without any known term has z(lexical) = 0).
 
@@ -29,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.kb.index import TIE_DECIMALS, Ranked
 from hcrmp_data.kb.lexical import BM25_B, BM25_K1, BM25_REVISION, Bm25
+from hcrmp_data.kb.thesaurus import GLOSSES_REVISION, gloss_query
 
 if TYPE_CHECKING:
     import numpy as np
@@ -47,8 +50,14 @@ class RankingConfig:
     cluster_tag_jaccard: float = 0.25  # tag-set Jaccard that makes two passages neighbours
     bm25_k1: float = BM25_K1
     bm25_b: float = BM25_B
+    query_expansion: str = ""  # "" or GLOSSES_REVISION: BM25 reads the query with its condition glosses
 
     def __post_init__(self) -> None:
+        if self.query_expansion not in ("", GLOSSES_REVISION):
+            raise ValueError(
+                f"query_expansion={self.query_expansion!r}: this version knows only {GLOSSES_REVISION!r}; "
+                "rebuild the KB with `hcrmp-data build-kb`"
+            )
         if not 0.0 <= self.lexical_weight < 1.0:
             raise ValueError(f"lexical_weight={self.lexical_weight}: must lie in [0, 1)")
         if self.cluster_weight < 0.0 or self.text_weight < 0.0:
@@ -66,15 +75,16 @@ class RankingConfig:
 
     @classmethod
     def from_config(cls, config: dict[str, Any] | None) -> RankingConfig:
-        """The inverse of ``to_config``; a KB without a ranking entry (impl 1) ranks dense."""
+        """The inverse of ``to_config``; a KB without a ranking entry (impl 1) ranks dense, one without
+        ``query_expansion`` (impl 2) runs BM25 on the plain query."""
         if not config or config.get("name") == "dense":
             return DENSE
-        fields = {k: float(config[k]) for k in asdict(DENSE) if k in config}
-        return cls(**fields)
+        fields: dict[str, Any] = {k: float(config[k]) for k in asdict(DENSE) if k in config and k != "query_expansion"}
+        return cls(**fields, query_expansion=str(config.get("query_expansion", "")))
 
 
 DENSE = RankingConfig()
-FUSED = RankingConfig(lexical_weight=0.3)  # chosen on dev only; clusters and text pooling off (docs/kb.md)
+FUSED = RankingConfig(lexical_weight=0.3, query_expansion=GLOSSES_REVISION)  # chosen on dev only (docs/kb.md)
 
 
 def ranking_for(embedder_name: str) -> RankingConfig:
@@ -131,7 +141,7 @@ class FusedRanker:
         dense = np.asarray(query_vectors, dtype=np.float64) @ self.vectors.T
         a, g = self.config.lexical_weight, self.config.cluster_weight
         if a > 0.0:
-            base = (1.0 - a) * zscore(dense) + a * zscore(self.bm25.scores(query_texts))
+            base = (1.0 - a) * zscore(dense) + a * zscore(self.bm25.scores(self.lexical_queries(query_texts)))
         else:
             base = dense
         if g == 0.0:
@@ -140,6 +150,12 @@ class FusedRanker:
         for j, members in enumerate(self._neighbours):
             best[:, j] = base[:, members].max(axis=1)
         return base + g * best
+
+    def lexical_queries(self, query_texts: Sequence[str]) -> list[str]:
+        """The texts BM25 scores: the (normalised) queries, glossed when ``query_expansion`` is set."""
+        if self.config.query_expansion:
+            return [gloss_query(text) for text in query_texts]
+        return list(query_texts)
 
     def rank(self, query_vectors: np.ndarray, query_texts: Sequence[str], k: int) -> list[Ranked]:
         """Top-``k`` positions and scores per query, ties (to ``TIE_DECIMALS``) broken by position."""

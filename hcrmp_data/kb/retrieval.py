@@ -71,6 +71,7 @@ class Hit:
             "cosine": round(self.cosine, 6) if self.cosine is not None else None,
             "text": p.text,
             "situation": p.situation,
+            "questions": list(p.questions),
             "source": p.source,
             "provision": p.provision,
             "jurisdiction": p.jurisdiction,
@@ -215,7 +216,11 @@ class KnowledgeBase:
                 f"installed embedder is {query_embedder.revision!r}; the vectors would not match: rebuild "
                 f"with `{BUILD_COMMAND} --embedder {built_name}`"
             )
-        return cls(passages, index, query_embedder, artifact, RankingConfig.from_config(config.get("ranking")))
+        try:
+            ranking = RankingConfig.from_config(config.get("ranking"))
+        except ValueError as exc:
+            raise KbError(f"KB {artifact.id}: ranking {exc}") from exc
+        return cls(passages, index, query_embedder, artifact, ranking)
 
     def search(self, query: str, k: int = 3) -> Retrieval:
         """The top-k passages for one condition description."""
@@ -341,6 +346,7 @@ def _read_passages(artifact: Artifact) -> list[Passage]:
                 scenarios=tuple(row["scenarios"]),
                 prior=prior,
                 situation=row["situation"],
+                questions=tuple(row.get("questions") or ()),  # absent in KBs before impl 3
             )
         )
     return passages

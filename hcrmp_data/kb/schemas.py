@@ -18,6 +18,7 @@ PASSAGES_SCHEMA = TableSchema(
         Column("id", "string", None, "stable passage id, e.g. ovt-012"),
         Column("text", "string", None, "the rule in this project's own words"),
         Column("situation", "string", None, "when the rule applies, in plain words (may be empty)"),
+        Column("questions", "list<string>", None, "questions the passage answers (doc2query; may be empty)"),
         Column("source", "string", None, "the public instrument it restates"),
         Column("provision", "string", None, "article/rule number or section topic within the source"),
         Column("jurisdiction", "string", None, "where the source applies (international, uk, de, cn, ...)"),

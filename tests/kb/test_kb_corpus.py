@@ -119,6 +119,28 @@ def test_non_object_line(corpus_dir: Callable[..., Path]) -> None:
         load_corpus(corpus_dir(["[1, 2]"]))
 
 
+def test_questions_are_optional_but_checked(corpus_dir: Callable[..., Path]) -> None:
+    asked = ["How big a gap should I keep?", "  Is  two seconds enough? "]
+    ok = load_corpus(corpus_dir([make_passage(1, questions=asked)]))
+    assert ok.passages[0].questions == ("How big a gap should I keep?", "Is two seconds enough?")
+    assert ok.passages[0].to_record()["questions"] == list(ok.passages[0].questions)
+    plain = load_corpus(corpus_dir([make_passage(1)]))
+    assert plain.passages[0].questions == () and "questions" not in plain.passages[0].to_record()
+    assert plain.sha256 != ok.sha256  # questions are content: editing them makes a new KB
+    with pytest.raises(CorpusError, match=r"a\.jsonl:1: field 'questions': 5 questions, at most 4"):
+        load_corpus(corpus_dir([make_passage(1, questions=["Why?"] * 5)]))
+    with pytest.raises(CorpusError, match=r"a\.jsonl:1: field 'questions': 'xxx.*' has 161 characters"):
+        load_corpus(corpus_dir([make_passage(1, questions=["x" * 161])]))
+    for bad in ([], "Why?", [1]):
+        with pytest.raises(CorpusError, match=r"a\.jsonl:1: field 'questions': expected a non-empty list"):
+            load_corpus(corpus_dir([make_passage(1, questions=bad)]))
+
+
+def test_shipped_passages_all_carry_questions() -> None:
+    corpus = load_corpus(SHIPPED_KB)
+    assert all(1 <= len(p.questions) <= 4 for p in corpus.passages)
+
+
 def test_situation_is_optional_but_checked(corpus_dir: Callable[..., Path]) -> None:
     ok = load_corpus(corpus_dir([make_passage(1, situation="Following a car on a wet road.")]))
     assert ok.passages[0].situation == "Following a car on a wet road."

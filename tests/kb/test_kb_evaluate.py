@@ -118,5 +118,5 @@ def test_minilm_quality_does_not_regress(minilm: object) -> None:
     report = evaluate(KnowledgeBase.from_corpus(corpus, minilm), queries)
     assert report.embedder == "minilm"  # the fused ranking (BM25 + cosine), docs/kb.md
     dev, test = report.metrics(split="dev"), report.metrics(split="test")
-    assert dev["hit@3"] >= 0.88 and dev["recall@3"] >= 0.54
-    assert test["hit@3"] >= 0.82 and test["recall@3"] >= 0.46
+    assert dev["hit@3"] >= 0.93 and dev["recall@3"] >= 0.57
+    assert test["hit@3"] >= 0.85 and test["recall@3"] >= 0.49

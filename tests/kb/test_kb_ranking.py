@@ -24,6 +24,7 @@ from hcrmp_data.kb.ranking import (
     zscore,
 )
 from hcrmp_data.kb.retrieval import KnowledgeBase
+from hcrmp_data.kb.thesaurus import GLOSSES_REVISION, gloss_query
 
 QUERIES = [
     "a child runs out between parked cars",
@@ -49,6 +50,11 @@ def test_config_round_trip_and_defaults() -> None:
     assert not RankingConfig(text_weight=0.5).to_config() == {"name": "dense"}  # pooled vectors are recorded
     assert ranking_for("minilm") == FUSED
     assert all(ranking_for(name) == DENSE for name in ("minilm-dense", "hash", "openai", "hybrid"))
+    assert FUSED.query_expansion == GLOSSES_REVISION and fused["query_expansion"] == GLOSSES_REVISION
+    impl2 = {k: v for k, v in fused.items() if k != "query_expansion"}  # what KBs before impl 3 recorded
+    assert RankingConfig.from_config(impl2) == RankingConfig(lexical_weight=0.3)
+    with pytest.raises(ValueError, match="query_expansion='glosses-v0'"):
+        RankingConfig(query_expansion="glosses-v0")
     with pytest.raises(ValueError, match="lexical_weight"):
         RankingConfig(lexical_weight=1.0)
     with pytest.raises(ValueError, match="must be >= 0"):
@@ -72,6 +78,48 @@ def test_fused_scores_follow_the_formula() -> None:
     assert ranker.scores(queries, texts) == pytest.approx(want, abs=1e-12)
     ranked = ranker.rank(queries, texts, k=2)
     assert [r.positions for r in ranked] == [tuple(np.argsort(-want[i])[:2]) for i in range(2)]
+
+
+def test_bm25_reads_the_glossed_query_and_the_dense_half_does_not(corpus_dir: Callable[..., Path]) -> None:
+    corpus = load_corpus(corpus_dir())
+    embedder = HashEmbedder()
+    vectors = embed_passages(embedder, corpus.passages)
+    docs = [passage_document(p) for p in corpus.passages]
+    tags = [p.tags for p in corpus.passages]
+    texts = [normalise_query(q) for q in QUERIES + ["Traffic density high. Visible agents: front critical."]]
+    qv = embedder.embed(texts)
+    glossed = FusedRanker(vectors, docs, tags, RankingConfig(lexical_weight=0.3, query_expansion=GLOSSES_REVISION))
+    plain = FusedRanker(vectors, docs, tags, RankingConfig(lexical_weight=0.3))
+    assert glossed.lexical_queries(texts) == [gloss_query(t) for t in texts] and plain.lexical_queries(texts) == texts
+    dense = np.asarray(qv, dtype=np.float64) @ np.asarray(vectors, dtype=np.float64).T
+    want = 0.7 * zscore(dense) + 0.3 * zscore(Bm25(docs).scores([gloss_query(t) for t in texts]))
+    assert glossed.scores(qv, texts) == pytest.approx(want, abs=1e-12)
+    assert glossed.scores(qv, texts)[-1].tobytes() != plain.scores(qv, texts)[-1].tobytes()
+
+
+def test_passage_document_appends_questions(corpus_dir: Callable[..., Path]) -> None:
+    from tests.kb.conftest import make_passage
+
+    record = make_passage(1, situation="Following a car.", questions=["How far back?", "Is two seconds enough?"])
+    passage = load_corpus(corpus_dir([record])).passages[0]
+    assert passage_document(passage) == (
+        f"Following a car. {passage.text} Topics: following distance. Questions: How far back? Is two seconds enough?"
+    )
+    assert passage_document(load_corpus(corpus_dir([make_passage(1)])).passages[0]).endswith("following distance.")
+
+
+def test_questions_travel_through_the_artifact(corpus_dir: Callable[..., Path], tmp_path: Path) -> None:
+    from tests.kb.conftest import tiny_records
+
+    records = tiny_records()
+    records[0] = {**records[0], "questions": ["What gap do I keep on a fast road?"]}
+    built = build_kb(tmp_path / "h", corpus=str(corpus_dir(records)), embedder="hash").artifact
+    assert built.impl_version == build.IMPL_VERSION == 3
+    kb = KnowledgeBase.open(built.id, tmp_path / "h")
+    assert kb.passages[0].questions == ("What gap do I keep on a fast road?",) and kb.passages[1].questions == ()
+    assert kb.search("What gap do I keep on a fast road?", k=1).hits[0].to_dict()["questions"] == list(
+        kb.passages[0].questions
+    )
 
 
 def test_clusters_pull_neighbours_up() -> None:

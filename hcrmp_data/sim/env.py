@@ -302,12 +302,15 @@ class HcrmpDrivingEnv(gym.Env):
         ego_box = (ego.x, ego.y, ego.heading, 0.5 * self.limits.length, 0.5 * self.limits.width)
         in_range: list[tuple[float, int]] = []
         hits: list[int] = []
-        for i, r in enumerate(rows):
-            d = math.hypot(r[0] - eye_x, r[1] - eye_y)
-            if d <= observation.SENSOR_RANGE:
+        hypot, sensor_range = math.hypot, observation.SENSOR_RANGE
+        i = 0
+        for r in rows:
+            d = hypot(r[0] - eye_x, r[1] - eye_y)
+            if d <= sensor_range:
                 in_range.append((d, i))
-            if d < _CONTACT_RADIUS and box_overlap(ego_box, r):
-                hits.append(i)
+                if d < _CONTACT_RADIUS and box_overlap(ego_box, r):
+                    hits.append(i)
+            i += 1
         in_range.sort()
         visible_rows: list[int] = []
         sight_lines: tuple | None = None
@@ -324,9 +327,9 @@ class HcrmpDrivingEnv(gym.Env):
             if len(seen) < len(candidates):
                 sight_lines = ((eye_x, eye_y), boxes, occluders[: len(candidates)], len(seen))
         slots = [rows[i] for i in visible_rows[: self.max_agents]]
-        feats = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading, lane_pos.offset,
-                                           slots)
-        risk = _risk(feats, self.limits.length)
+        feats, lead = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading,
+                                                 lane_pos.offset, slots)
+        risk = 0.0 if lead is None else _risk(*lead, self.limits.length)
         heading_error = wrap_angle(ego.heading - lane_pos.heading)
         w = lane_pos.width
         road = (
@@ -420,16 +423,11 @@ class _Frame(dict):
         return value
 
 
-def _risk(feats: list[float], ego_length: float) -> float:
-    """clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane (or a pedestrian
-    within 2.5 m of the ego's line); ``feats`` is the flat 9-per-agent list, nearest first."""
-    for k in range(0, len(feats), 9):
-        dx, dy, dvx = feats[k + 1], feats[k + 2], feats[k + 3]
-        dlane, length, is_ped = feats[k + 5], feats[k + 6], feats[k + 7]
-        if dx > 0 and (dlane == 0 or (is_ped and abs(dy) < 2.5)):
-            closing = -dvx
-            if closing <= 0.1:
-                return 0.0
-            ttc = max(dx - 0.5 * length - 0.5 * ego_length, 0.0) / closing
-            return min(max((2.0 - ttc) / 2.0, 0.0), 1.0)
-    return 0.0
+def _risk(dx: float, dvx: float, length: float, ego_length: float) -> float:
+    """clip((2 s - TTC) / 2 s, 0, 1) for the agent the ego closes on (``agent_features``'s lead: the nearest
+    visible agent ahead in the ego lane, or a pedestrian within 2.5 m of the ego's line)."""
+    closing = -dvx
+    if closing <= 0.1:
+        return 0.0
+    ttc = max(dx - 0.5 * length - 0.5 * ego_length, 0.0) / closing
+    return min(max((2.0 - ttc) / 2.0, 0.0), 1.0)

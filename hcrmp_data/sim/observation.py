@@ -57,8 +57,11 @@ def obs_size(max_agents: int = DEFAULT_MAX_AGENTS) -> int:
 
 
 def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: float, lane_heading: float,
-                   lane_offset: float, rows: list[tuple[float, ...]]) -> list[float]:
-    """The 9 unnormalised features of each agent row (cx, cy, heading, hl, hw, vx, vy, kind), flattened.
+                   lane_offset: float, rows: list[tuple[float, ...]]
+                   ) -> tuple[list[float], tuple[float, float, float] | None]:
+    """The 9 unnormalised features of each agent row (cx, cy, heading, hl, hw, vx, vy, kind), flattened,
+    and (dx, dvx, length) of the first row ahead in the ego lane or a pedestrian within 2.5 m of the
+    ego's line (the agent the ego closes on, for the risk term), or None.
 
     Plain Python over at most K rows: cheaper than numpy's per-call overhead at this size.
     """
@@ -66,36 +69,51 @@ def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: fl
     lc, ls = math.cos(lane_heading), math.sin(lane_heading)
     evx, evy = ego_speed * c, ego_speed * s
     out: list[float] = []
+    lead = None
     for cx, cy, _, hl, _, vx, vy, kind in rows:
         rx, ry = cx - ego_x, cy - ego_y
         rvx, rvy = vx - evx, vy - evy
+        dx = rx * c + ry * s
+        dy = ry * c - rx * s
+        dvx = rvx * c + rvy * s
         lanes = round((ry * lc - rx * ls + lane_offset) / LANE_WIDTH)  # lateral offset in lanes, left positive
-        out += (1.0, rx * c + ry * s, ry * c - rx * s, rvx * c + rvy * s, rvy * c - rvx * s,
-                float(max(-2, min(2, lanes))), 2.0 * hl, float(kind == KIND_PEDESTRIAN), float(kind == KIND_STATIC))
-    return out
+        if lanes > 2:
+            lanes = 2
+        elif lanes < -2:
+            lanes = -2
+        length = 2.0 * hl
+        pedestrian = kind == KIND_PEDESTRIAN
+        out += (1.0, dx, dy, dvx, rvy * c - rvx * s, float(lanes), length, 1.0 if pedestrian else 0.0,
+                1.0 if kind == KIND_STATIC else 0.0)
+        if lead is None and dx > 0 and (lanes == 0 or (pedestrian and abs(dy) < 2.5)):
+            lead = (dx, dvx, length)
+    return out, lead
 
 
 def vector(ego_part: tuple[float, ...], road_part: tuple[float, ...], nav_part: tuple[float, float],
            agents_flat: list[float], max_agents: int) -> np.ndarray:
     """Assemble the normalised float32 vector, clipped to [-5, 5], from its parts (agents nearest first)."""
-    obs = np.zeros(obs_size(max_agents), dtype=np.float32)
-    obs[:_N_HEAD] = (
+    values = [
         ego_part[0] / 30.0, ego_part[1] / 4.0, ego_part[2], ego_part[3] / 0.5, ego_part[4] / 0.5,
         ego_part[5] / 30.0,
         road_part[0] / (LANE_WIDTH / 2), road_part[1] / 10.0, road_part[2] / 10.0, road_part[3] / 3.0,
         road_part[4] / 3.0, road_part[5] / 200.0,
         nav_part[0] / 500.0, nav_part[1],
-    )
-    n = min(len(agents_flat), 9 * max_agents)
-    if n:
-        obs[_N_HEAD : _N_HEAD + n] = agents_flat[:n]
-        obs[_N_HEAD : _N_HEAD + n] *= _AGENT_INV_SCALE[:n]
+    ]
+    slots = 9 * max_agents
+    values += agents_flat[:slots]
+    values += _ZEROS[: _N_HEAD + slots - len(values)]
+    obs = np.array(values, dtype=np.float32)  # each value rounded to float32 once, then scaled in float32
+    obs *= _SCALES[max_agents]
     return obs.clip(-OBS_CLIP, OBS_CLIP, out=obs)
 
 
 _N_HEAD = len(EGO_FIELDS) + len(ROAD_FIELDS) + len(NAV_FIELDS)
 MAX_AGENT_SLOTS = 64
 _AGENT_INV_SCALE = np.tile(1.0 / AGENT_SCALE, MAX_AGENT_SLOTS).astype(np.float32)
+_SCALES = {k: np.concatenate([np.ones(_N_HEAD, dtype=np.float32), _AGENT_INV_SCALE[: 9 * k]])
+           for k in range(1, MAX_AGENT_SLOTS + 1)}  # float32 factors of a whole vector (1 for the head)
+_ZEROS = [0.0] * (9 * MAX_AGENT_SLOTS)
 
 
 _BEV_GRID: np.ndarray | None = None

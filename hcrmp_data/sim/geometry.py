@@ -117,47 +117,50 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
     the question goes to ``visible_mask`` itself: the answer is always its answer.
     """
     ex, ey = eye
-    cos, sin, hypot, atan2, asin = math.cos, math.sin, math.hypot, math.atan2, math.asin
-    eps = _SLACK
-    grow = 1.0 + _GROW
-    pi = math.pi
+    hypot, atan2, asin = math.hypot, math.atan2, math.asin
+    grow, tiny, pi, inf = 1.0 + _GROW, _GROW, math.pi, math.inf
     # per box: the bounding circle's reach (near, far) and angular interval (lo, hi) seen from the eye
-    # (everything when the eye is inside it or the interval wraps round behind the eye), and the
-    # test's terms: centre (rx, ry), shrunk half sizes (a, w), for a rotated box (cos, sin, eye in its frame)
-    circles = []
+    # (everything when the eye is inside it or the interval wraps round behind the eye), and the terms
+    # of visible_mask's test (see _sees_target)
+    culls = []
+    spans = []
     tests = []
-    for j, b in enumerate(boxes):
+    j = 0
+    for b in boxes:
         rx = b[0] - ex
         ry = b[1] - ey
         d = hypot(rx, ry)
-        r = hypot(b[3], b[4]) * grow + _GROW
+        r = hypot(b[3], b[4]) * grow + tiny
         if d > r:
             th = atan2(ry, rx)
-            al = asin(r / d) * grow + _GROW
-            lo, hi = th - al, th + al
+            al = asin(r / d) * grow + tiny
+            lo = th - al
+            hi = th + al
             if lo < -pi or hi > pi:
-                lo, hi = -math.inf, math.inf
+                lo, hi = -inf, inf
         else:
-            lo, hi = -math.inf, math.inf
-        circles.append((d - r, lo, hi, j, d + r))
+            lo, hi = -inf, inf
+        culls.append((d - r, lo, hi, j))
+        spans.append((lo, hi, d + r))
         a = b[3] - _SHRINK
         w = b[4] - _SHRINK
         h = b[2]
         if h == 0.0:
-            tests.append((rx, ry, a, w, rx - a - eps, rx + a + eps, ry - w - eps, ry + w + eps, None))
+            tests.append((rx, ry, a, w, rx + rx, ry + ry, a + a, w + w, None))
         else:
-            c, s = cos(h), sin(h)
+            c, s = math.cos(h), math.sin(h)
             tests.append((rx, ry, a, w, 0.0, 0.0, 0.0, 0.0, (c, s, -(rx * c + ry * s), rx * s - ry * c)))
-    by_near = sorted(circles)
-    nears = [c[0] for c in by_near]
+        j += 1
+    culls.sort()
+    nears = [c[0] for c in culls]
     out: list[bool] = []
     found = 0
     for t in range(start, n_targets):
-        _, t_lo, t_hi, _, t_far = circles[t]
-        cands = [j for _, lo, hi, j, _ in by_near[: bisect.bisect_right(nears, t_far)] if lo <= t_hi and hi >= t_lo]
+        t_lo, t_hi, t_far = spans[t]
+        cands = [j for _, lo, hi, j in culls[: bisect.bisect_right(nears, t_far)] if lo <= t_hi and hi >= t_lo]
         cands.remove(t)  # a target never hides itself
         if cands:
-            seen = _sees_target(boxes[t], tests[t][0], tests[t][1], [tests[j] for j in cands])
+            seen = _sees_target(boxes[t], tests[t], [tests[j] for j in cands])
             if seen is None:
                 return _visible_mask_rows(eye, boxes, n_targets)[start:]  # too close to call: the kernel decides
         else:
@@ -170,61 +173,67 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
     return out
 
 
-def _sees_target(box: Sequence[float], tx: float, ty: float, occluders: list[tuple]) -> bool | None:
-    """Whether any sight line from the eye (the origin) to the box's centre or corners (the box's centre
-    is at (tx, ty) from the eye) is clear of every occluder (``visible_targets``'s test terms); None
-    when a margin is too small to tell."""
-    eps = _SLACK
-    hl, hw, h = box[3], box[4], box[2]
-    if h == 0.0:
-        points = ((tx, ty), (tx + hl, ty + hw), (tx - hl, ty + hw), (tx - hl, ty - hw), (tx + hl, ty - hw))
-    else:
-        c, s = math.cos(h), math.sin(h)
-        lc, ls, wc, ws = hl * c, hl * s, hw * c, hw * s
-        points = ((tx, ty), (tx + lc - ws, ty + ls + wc), (tx - lc - ws, ty - ls + wc),
-                  (tx - lc + ws, ty - ls - wc), (tx + lc + ws, ty + ls - wc))
-    for px, py in points:
-        apx = abs(px)
-        apy = abs(py)
-        for o in occluders:
-            rx, ry, a, w, x0, x1, y0, y1, rot = o
-            if rot is None:  # visible_mask's three margins at heading 0 (the third times 2)
-                s3 = a * apy + w * apx - abs(px * ry - py * rx)
-                if s3 < -eps:
-                    continue
-                if px < 0.0:
-                    s1 = min(x1 - px, 0.0 - x0) - eps
+def _sees_target(box: Sequence[float], terms: tuple, occluders: list[tuple]) -> bool | None:
+    """Whether a sight line from the eye (the origin) to the box's centre or one of its corners is clear
+    of every occluder; None when a margin is too small to tell.
+
+    ``terms`` are the box's own test terms: centre from the eye, then for each occluder (rx, ry, a, w,
+    2 rx, 2 ry, 2 a, 2 w, rot): its centre from the eye, shrunk half sizes, and for a rotated box
+    (cos, sin, the eye in its frame). visible_mask's three margins at heading 0 are, doubled,
+    2a + |px| - |px - 2rx|, 2w + |py| - |py - 2ry| and a|py| + w|px| - |px ry - py rx|.
+    """
+    eps, neps, fabs = _SLACK, -_SLACK, abs
+    tx, ty = terms[0], terms[1]
+    points: tuple = ((tx, ty),)
+    corners = True
+    while points:
+        for px, py in points:
+            apx = fabs(px)
+            apy = fabs(py)
+            for o in occluders:
+                rx, ry, a, w, rx2, ry2, a2, w2, rot = o
+                if rot is None:
+                    s3 = a * apy + w * apx - fabs(px * ry - py * rx)
+                    if s3 < neps:
+                        continue
+                    s1 = a2 + apx - fabs(px - rx2)
+                    if s1 < neps:
+                        continue
+                    s2 = w2 + apy - fabs(py - ry2)
                 else:
-                    s1 = min(x1 - 0.0, px - x0) - eps
-                if s1 < -eps:
+                    c, s, eox, eoy = rot
+                    hx = 0.5 * (px * c + py * s)
+                    hy = 0.5 * (py * c - px * s)
+                    mx = eox + hx
+                    my = eoy + hy
+                    s3 = a * fabs(hy) + w * fabs(hx) - fabs(mx * hy - my * hx)
+                    if s3 < neps:
+                        continue
+                    s1 = a + fabs(hx) - fabs(mx)
+                    if s1 < neps:
+                        continue
+                    s2 = w + fabs(hy) - fabs(my)
+                if s2 < neps:
                     continue
-                if py < 0.0:
-                    s2 = min(y1 - py, 0.0 - y0) - eps
-                else:
-                    s2 = min(y1 - 0.0, py - y0) - eps
+                if s1 > eps and s2 > eps and s3 > eps:  # blocked: try this occluder first for the next line
+                    if occluders[0] is not o:
+                        occluders.remove(o)
+                        occluders.insert(0, o)
+                    break
+                return None
             else:
-                c, s, eox, eoy = rot
-                hx = 0.5 * (px * c + py * s)
-                hy = 0.5 * (py * c - px * s)
-                mx = eox + hx
-                my = eoy + hy
-                s3 = a * abs(hy) + w * abs(hx) - abs(mx * hy - my * hx)
-                if s3 < -eps:
-                    continue
-                s1 = a + abs(hx) - abs(mx)
-                if s1 < -eps:
-                    continue
-                s2 = w + abs(hy) - abs(my)
-            if s2 < -eps:
-                continue
-            if s1 > eps and s2 > eps and s3 > eps:  # blocked: try this occluder first for the next sight line
-                if occluders[0] is not o:
-                    occluders.remove(o)
-                    occluders.insert(0, o)
-                break
-            return None
+                return True
+        if not corners:
+            return False
+        corners = False
+        hl, hw, h = box[3], box[4], box[2]
+        if h == 0.0:
+            points = ((tx + hl, ty + hw), (tx - hl, ty + hw), (tx - hl, ty - hw), (tx + hl, ty - hw))
         else:
-            return True
+            c, s = math.cos(h), math.sin(h)
+            lc, ls, wc, ws = hl * c, hl * s, hw * c, hw * s
+            points = ((tx + lc - ws, ty + ls + wc), (tx - lc - ws, ty - ls + wc), (tx - lc + ws, ty - ls - wc),
+                      (tx + lc + ws, ty + ls - wc))
     return False
 
 

@@ -101,6 +101,7 @@ def visible_mask(eye: tuple[float, float], targets: np.ndarray, occluders: np.nd
 _SHRINK = 0.05  # m: visible_mask shrinks occluders so that a grazing sight line does not count
 _SLACK = 1e-6  # m (m^2 for the third axis): margins nearer zero than this go to visible_mask itself
 _GROW = 1e-6  # relative and absolute growth of the bounding circles and angles used to cull occluders
+_GROW_ANGLE = 1e-9  # rad added to each side of a box's angular extent seen from the eye
 
 
 def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], n_targets: int, *,
@@ -110,9 +111,10 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
 
     ``boxes`` are rows whose first five values are a box (more values are ignored). The same
     separating-axis test as ``visible_mask``, with shortcuts that cannot change its answer: a target is
-    tested only against occluders whose bounding circle is nearer than its own far side and overlaps it
-    in angle from the eye; a target stops at its first clear sight line and a sight line at its first
-    blocker; boxes at heading 0 (all of SUMO's straight-road traffic) skip the rotation. Where a margin
+    tested only against occluders whose bounding circle is nearer than its own far side and whose
+    angular extent seen from the eye overlaps its own (from the box's corners at heading 0, which is all
+    of SUMO's straight-road traffic, else from its bounding circle); a target stops at its first clear
+    sight line and a sight line at its first blocker; boxes at heading 0 skip the rotation. Where a margin
     of the test is within ``_SLACK`` of zero, where two roundings of the same arithmetic could disagree,
     the question goes to ``visible_mask`` itself: the answer is always its answer.
     """
@@ -125,13 +127,37 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
     culls = []
     spans = []
     tests = []
+    wrapped = False  # some box's angles are two intervals, either side of the -x axis
     j = 0
     for b in boxes:
         rx = b[0] - ex
         ry = b[1] - ey
         d = hypot(rx, ry)
         r = hypot(b[3], b[4]) * grow + tiny
-        if d > r:
+        h = b[2]
+        x0 = rx - b[3]
+        x1 = rx + b[3]
+        y0 = ry - b[4]
+        y1 = ry + b[4]
+        wrap = None
+        if h == 0.0 and (x0 > 0.0 or y0 > 0.0 or y1 < 0.0 or x1 < 0.0):  # the box's own extreme corners
+            if x1 < 0.0 and y0 <= 0.0 <= y1:  # behind, across the -x axis: angles pi - f, f as if mirrored ahead
+                f_lo = atan2(y0, -x1 if y0 < 0.0 else -x0)
+                f_hi = atan2(y1, -x1 if y1 > 0.0 else -x0)
+                lo, hi = pi - f_hi, inf
+                wrap = (-inf, -pi - f_lo + _GROW_ANGLE)
+            elif x0 > 0.0:  # ahead
+                lo = atan2(y0, x0 if y0 < 0.0 else x1)
+                hi = atan2(y1, x0 if y1 > 0.0 else x1)
+            elif y0 > 0.0:  # left
+                lo = atan2(y0 if x1 >= 0.0 else y1, x1)
+                hi = atan2(y0 if x0 <= 0.0 else y1, x0)
+            else:  # right
+                lo = atan2(y1 if x0 <= 0.0 else y0, x0)
+                hi = atan2(y1 if x1 >= 0.0 else y0, x1)
+            lo -= _GROW_ANGLE
+            hi += _GROW_ANGLE
+        elif d > r:  # the bounding circle
             th = atan2(ry, rx)
             al = asin(r / d) * grow + tiny
             lo = th - al
@@ -141,10 +167,14 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
         else:
             lo, hi = -inf, inf
         culls.append((d - r, lo, hi, j))
-        spans.append((lo, hi, d + r))
+        if wrap is None:
+            spans.append((lo, hi, d + r, None))
+        else:
+            culls.append((d - r, wrap[0], wrap[1], j))
+            spans.append((lo, hi, d + r, wrap))
+            wrapped = True
         a = b[3] - _SHRINK
         w = b[4] - _SHRINK
-        h = b[2]
         if h == 0.0:
             tests.append((rx, ry, a, w, rx + rx, ry + ry, a + a, w + w, None))
         else:
@@ -156,8 +186,14 @@ def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], 
     out: list[bool] = []
     found = 0
     for t in range(start, n_targets):
-        t_lo, t_hi, t_far = spans[t]
-        cands = [j for _, lo, hi, j in culls[: bisect.bisect_right(nears, t_far)] if lo <= t_hi and hi >= t_lo]
+        t_lo, t_hi, t_far, t_wrap = spans[t]
+        nearer = culls[: bisect.bisect_right(nears, t_far)]
+        cands = [j for _, lo, hi, j in nearer if lo <= t_hi and hi >= t_lo]
+        if t_wrap is not None:
+            w_lo, w_hi = t_wrap
+            cands += [j for _, lo, hi, j in nearer if lo <= w_hi and hi >= w_lo]
+        if wrapped and (t_wrap is not None or t_hi - t_lo > pi):  # both halves of a box can meet such a target
+            cands = list(dict.fromkeys(cands))
         cands.remove(t)  # a target never hides itself
         if cands:
             seen = _sees_target(boxes[t], tests[t], [tests[j] for j in cands])

@@ -49,6 +49,13 @@ def test_shipped_checkpoints_are_the_current_smoke_profiles(home: Path) -> None:
     runs = {name: train for name, train, _ in profile.train_runs()}
     assert set(index["checkpoints"]) == set(runs), f"profile changed: regenerate with {REGENERATE}"
     store = Store(home)
+    from hcrmp_data.kb.build import kb_spec
+    from hcrmp_data.kb.corpus import load_corpus
+    from hcrmp_data.kb.embedders import make_embedder
+
+    embedder = make_embedder(profile.kb.embedder, profile.kb.embedder_options())
+    kb_id = kb_spec(load_corpus(profile.kb.corpus), embedder, int(embedder.dim)).id
+    assert [a.id for a in store.list("kb")] == [kb_id], f"the KB changed: regenerate with {REGENERATE}"
     for stage, aid in index["checkpoints"].items():
         hints = next((i for i in store.open(aid).inputs if i.startswith("hints-")), None)
         spec, *_ = train_spec(home, runs[stage], hints)

@@ -52,7 +52,7 @@ from hcrmp_data.rl.checkpoint import (
     save_checkpoint,
 )
 from hcrmp_data.rl.gae import gae
-from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
+from hcrmp_data.rl.networks import ActorCritic, NetworkConfig, beta_entropy, beta_log_prob
 
 EnvFn = Callable[[], gym.Env]
 # (current observations [n_envs, obs_dim], the infos returned with them) -> lambda [n_envs, n_critics]
@@ -206,9 +206,25 @@ def integrate_advantages(
 
 def push_frame(window: NDArray[np.float32], obs: NDArray[Any], restart: NDArray[np.bool_]) -> None:
     """Slide each env's window ``[n_envs, J, obs_dim]`` by one frame, in place; refill restarted envs."""
-    window[:, :-1] = window[:, 1:]
+    if window.shape[1] > 1:
+        window[:, :-1] = window[:, 1:]
     window[:, -1] = obs
-    window[restart] = obs[restart][:, None]
+    if restart.any():
+        window[restart] = obs[restart][:, None]
+
+
+def _clip_grad_norm(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
+    """``torch.nn.utils.clip_grad_norm_(parameters, max_norm)`` for CPU float tensors, op for op (same bits).
+
+    torch's version groups the tensors by device and dtype and checks foreach support on every call,
+    Python work that cost as much as the arithmetic on these small networks; this is its foreach path.
+    """
+    with torch.no_grad():
+        grads = [p.grad for p in parameters if p.grad is not None]
+        if not grads:
+            return
+        total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+        torch._foreach_mul_(grads, torch.clamp(max_norm / (total_norm + 1e-6), max=1.0))
 
 
 def make_vector_env(env_fns: Sequence[EnvFn], kind: Literal["sync", "async"]) -> gym.vector.VectorEnv:
@@ -303,6 +319,7 @@ def train(
         parameters = list(model.parameters())
         optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
         fixed_weights = np.broadcast_to(config.weights(), (N, C))
+        act_low, act_scale = model.act_low.numpy(), model.act_scale.numpy()
 
         curve: list[CurveRow] = []
         start_update, env_steps = 0, 0
@@ -330,7 +347,7 @@ def train(
         # Rollout storage, time-major. Per-critic arrays carry a leading critic axis.
         b_frames = np.zeros((T, N, J, obs_dim), dtype=np.float32)
         b_x = np.zeros((T, N, act_dim), dtype=np.float32)  # clamped Beta samples in [eps, 1 - eps]
-        b_logp = np.zeros((T, N), dtype=np.float32)
+        b_conc = np.zeros((T, N, act_dim, 2), dtype=np.float32)  # the Beta's (alpha, beta) each x was drawn from
         b_values = np.zeros((C, T, N), dtype=np.float32)
         b_rewards = np.zeros((C, T, N), dtype=np.float64)
         b_final_values = np.zeros((C, T, N), dtype=np.float32)  # V(real final obs), where truncated
@@ -354,33 +371,42 @@ def train(
                     if weights.shape != (N, C):
                         raise ValueError(f"weight_fn returned shape {weights.shape}, expected {(N, C)}")
                     check_weights(weights, "weight_fn")
-                with torch.no_grad():
+                # Per step only what the next env step needs: the draw (== distribution().sample().clamp(eps,
+                # 1 - eps)) and the values; the log-densities are one call over the rollout, below. A torch op
+                # on one sample costs more in dispatch than in arithmetic, which is why the loop is lean.
+                with torch.inference_mode():
                     frames = torch.from_numpy(window)
-                    x, logp = model.act(frames)  # == distribution().sample().clamp(eps, 1 - eps), log_prob
+                    x_t, conc = model.draw(frames)
                     values = model.values(frames)
-                    action = model.to_env_action(x).numpy()
-                b_frames[t], b_x[t], b_logp[t], b_values[:, t], b_weights[t] = window, x, logp, values, weights
+                x = x_t.numpy()
+                action = act_low + act_scale * x  # model.to_env_action(x): the same two float32 roundings
+                b_frames[t], b_x[t], b_conc[t], b_weights[t] = window, x, conc.numpy(), weights
+                b_values[:, t] = values.numpy()
 
                 obs, reward, terminated, truncated, infos = envs.step(action)
                 done = terminated | truncated
                 b_rewards[:, t] = _component_rewards(infos, done, reward, config.reward_components)
                 b_terminated[t], b_truncated[t] = terminated, truncated
 
-                bootstrap = np.flatnonzero(truncated & ~terminated)
-                if bootstrap.size:  # value of the real final observation, in its own frame window
+                any_done = bool(done.any())
+                bootstrap = np.flatnonzero(truncated & ~terminated) if any_done else ()
+                if len(bootstrap):  # value of the real final observation, in its own frame window
                     final_obs = np.stack([infos["final_obs"][i] for i in bootstrap]).astype(np.float32)
                     final_window = np.concatenate([window[bootstrap, 1:], final_obs[:, None]], axis=1)
-                    with torch.no_grad():
+                    with torch.inference_mode():
                         b_final_values[:, t, bootstrap] = model.values(torch.from_numpy(final_window)).numpy()
 
                 episode_return += reward
-                finished.extend(episode_return[done].tolist())
-                episode_return[done] = 0.0
+                if any_done:
+                    finished.extend(episode_return[done].tolist())
+                    episode_return[done] = 0.0
                 push_frame(window, np.asarray(obs, dtype=np.float32), done)
             env_steps += T * N
+            with torch.inference_mode():  # elementwise: the same bits as scoring each step's draw on its own
+                b_logp = beta_log_prob(torch.from_numpy(b_conc), torch.from_numpy(b_x)).numpy()
 
             # ---- per-critic GAE, then the integrated advantage ----
-            with torch.no_grad():
+            with torch.inference_mode():
                 last_values = model.values(torch.from_numpy(window)).numpy()
             advantages, returns = gae(
                 b_rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
@@ -395,7 +421,7 @@ def train(
             a_int = integrate_advantages(
                 advantages.reshape(C, B), b_weights.reshape(B, C), config.normalize_advantage
             )
-            f_adv = torch.from_numpy(a_int.astype(np.float32))
+            f_neg_adv = torch.from_numpy(-a_int.astype(np.float32))  # the objective uses -A_int (exact negation)
 
             # ---- optimise the clipped objective and the per-critic value losses ----
             pg_losses, v_losses, entropies, clip_fracs = [], [], [], []
@@ -406,20 +432,21 @@ def train(
                 order = torch.from_numpy(shuffle_rng.permutation(B))
                 for start in range(0, B, config.minibatch_size):
                     mb = order[start : start + config.minibatch_size]
-                    dist = model.distribution(f_frames[mb])
-                    logratio = model.log_prob(dist, f_x[mb]) - f_logp[mb]
+                    conc = model.concentration(f_frames[mb])  # the Beta's (alpha, beta), [mb, A, 2]
+                    logratio = beta_log_prob(conc, f_x[mb]) - f_logp[mb]
                     ratio = logratio.exp()
                     with torch.no_grad():
-                        approx_kl = ((ratio - 1.0) - logratio).mean().item()
-                        clip_fracs.append(((ratio - 1.0).abs() > config.clip_range).float().mean().item())
+                        ratio_m1 = ratio - 1.0
+                        approx_kl = (ratio_m1 - logratio).mean().item()
+                        clip_fracs.append((ratio_m1.abs() > config.clip_range).float().mean().item())
                     kls.append(approx_kl)
                     if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
                         stop = True
                         break
 
-                    adv = f_adv[mb]
+                    neg_adv = f_neg_adv[mb]
                     pg_loss = torch.max(
-                        -adv * ratio, -adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)
+                        neg_adv * ratio, neg_adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)
                     ).mean()
                     new_values = model.values(f_frames[mb])  # [C, mb]
                     v_err = (new_values - f_returns[:, mb]) ** 2
@@ -429,12 +456,18 @@ def train(
                         )
                         v_err = torch.max(v_err, (clipped - f_returns[:, mb]) ** 2)
                     v_loss = v_err.mean(dim=1)  # [C]
-                    entropy = dist.entropy().sum(-1).mean()
-                    loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
+                    if config.ent_coef:
+                        entropy = beta_entropy(conc).mean()
+                        loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
+                    else:  # 0 x entropy adds only zeros to the gradient: log the entropy, keep it out of the graph
+                        with torch.no_grad():
+                            entropy = beta_entropy(conc).mean()
+                        loss = pg_loss + config.vf_coef * v_loss.sum()
 
-                    optimizer.zero_grad()
+                    for p in parameters:  # optimizer.zero_grad() (set_to_none) without its profiler hooks
+                        p.grad = None
                     loss.backward()
-                    torch.nn.utils.clip_grad_norm_(parameters, config.max_grad_norm)
+                    _clip_grad_norm(parameters, config.max_grad_norm)
                     optimizer.step()
                     pg_losses.append(pg_loss.item())
                     v_losses.append(v_loss.detach().numpy())

@@ -4,10 +4,15 @@ The env reports each component in ``info["rewards"]`` and a scalar reward that i
 sum ``sum_i w_i r_i`` with the weights of ``RewardWeights`` (all three required: a missing weight is
 an error, never a silent zero). Components per 0.1 s step:
 
-    safety      -1 on collision or leaving the road (terminal), else -0.1 * risk, where
+    safety      -10 on collision or leaving the road (terminal), else -0.1 * risk, where
                 risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane
     efficiency  0.1 * progress along the road / (speed limit * dt), in [-0.1, 0.1]; +1 on success
     comfort     -0.1 * min(1, (a_long / 3)^2 + (jerk / 10)^2 + (a_lat / 3)^2), units m/s^2 and m/s^3
+
+The terminal penalty must outweigh what staying on the road costs a poor policy, or leaving the road
+is the best early strategy. At -1 it did not: ppo on overtaking/low learned to leave the
+road within about 9 steps (5,432 of 5,444 episodes off-road in 49,152 steps, return stuck at -1.4);
+at -10, the same run ended 305 episodes (83 at the time limit) and its return kept rising.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from hcrmp_data.config import unknown_and_missing
 from hcrmp_data.errors import ConfigError
 
 COMPONENTS = ("safety", "efficiency", "comfort")
+TERMINAL_PENALTY = 10.0  # safety on a collision or leaving the road (see the module docstring); a change
+# here must bump the rollout, checkpoint and eval implementation versions, which put it in their ids
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,7 @@ DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)
 def components(*, collided: bool, off_road: bool, success: bool, risk: float, progress: float,
                speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
     """The three reward components of one step (see module docstring for the definitions)."""
-    safety = -1.0 if (collided or off_road) else -0.1 * risk
+    safety = -TERMINAL_PENALTY if (collided or off_road) else -0.1 * risk
     efficiency = max(-0.1, min(0.1, 0.1 * progress / (speed_limit * dt))) + (1.0 if success else 0.0)
     effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
     comfort = -0.1 * min(1.0, effort)

@@ -8,7 +8,6 @@ from typing import Any
 import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_json, json_option
-from hcrmp_data.errors import ConfigError
 from hcrmp_data.rl.config import DENSITIES, SCENARIOS, EvalConfig, TrainConfig
 
 METHOD_NAMES = ("ppo", "mc-ppo", "hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "llm-reward", "vlm-reward",
@@ -122,19 +121,10 @@ def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], epi
     import dataclasses
 
     from hcrmp_data.rl.stage import evaluate_checkpoints, metrics_markdown
-    from hcrmp_data.store import open_artifact
 
     values = {"episodes": episodes, "scenario": scenario, "density": density}
     config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})
-    replay = {}
-    for ref in replay_hints:
-        topped = open_artifact(ref, ctx.home)
-        base = topped.summary.get("topped_up_from")
-        if topped.kind != "hints" or not base:
-            raise ConfigError(f"--replay-hints {ref}: {topped.id} is not a topped-up hints artifact "
-                              "(gen-hints --top-up RUN writes one)")
-        replay[str(base)] = topped.id
-    result = evaluate_checkpoints(ctx.home, list(checkpoints), config, workers=workers, replay_hints=replay)
+    result = evaluate_checkpoints(ctx.home, list(checkpoints), config, workers=workers, replay_hints=replay_hints)
     rows = result.summary.get("metrics", [])
     if as_json:
         emit_json(_artifact_document(result, metrics=rows))

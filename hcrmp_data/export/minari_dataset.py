@@ -176,7 +176,9 @@ def export_minari(home: str | Path, rollout: str, out: str | Path | None = None,
         raise HcrmpError(f"{target}: Minari dataset {dataset_id} exists and {what}; pass --force to replace "
                          f"it, or choose another --dataset-id (e.g. {_next_version(root, dataset_id)})")
 
-    obs_space, act_space = _spaces()
+    from hcrmp_data.sim.observation import spaces
+
+    obs_space, act_space = spaces()
     width = int(obs_space.shape[0])
     if episodes[0].obs.shape[1] != width:
         raise HcrmpError(f"{artifact.id}: stored observations have {episodes[0].obs.shape[1]} entries, the env's "
@@ -281,18 +283,6 @@ def _next_version(root: Path, dataset_id: str) -> str:
 
 
 # -- spaces, env spec, metadata --------------------------------------------------------------------------
-
-
-def _spaces() -> tuple[Any, Any]:
-    """The observation and action spaces of ``HcrmpDrivingEnv`` in its default vector mode."""
-    import gymnasium as gym
-    import numpy as np
-
-    from hcrmp_data.sim import observation
-
-    obs = gym.spaces.Box(-observation.OBS_CLIP, observation.OBS_CLIP, shape=(observation.obs_size(),),
-                         dtype=np.float32)
-    return obs, gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
 def _env_spec(scenario: str, density: str) -> Any:

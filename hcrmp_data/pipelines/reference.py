@@ -42,20 +42,12 @@ def reference_ids(store: Store, artifacts: dict[str, str]) -> list[str]:
 
 def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | Path) -> list[str]:
     """Copy the reference artifacts of a finished run under ``home`` into ``out``, replacing what was there."""
-    source = Store(home)
     old = Store(out).root
     if old.is_dir():
         _make_writable(old)
         shutil.rmtree(old)
-    ids = reference_ids(source, artifacts)
-    with tempfile.TemporaryDirectory() as tmp:
-        subset = Store(tmp)
-        for aid in ids:  # a store of only these, merged (verified, atomically) into ``out``
-            target = subset.path_for(aid)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copytree(source.path_for(aid), target)
-        merge_stores(Store(out), [tmp], allow_missing_inputs=True)
-        _make_writable(Path(tmp))
+    ids = reference_ids(Store(home), artifacts)
+    merge_stores(Store(out), [home], only=set(ids))
     index = {"profile": profile, "checkpoints": {s: a for s, a in artifacts.items() if s.startswith("train/")}}
     (Path(out) / INDEX_FILE).write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
     return ids

@@ -158,7 +158,7 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
     rollouts: list[str] = []  # in profile order
     hints: dict[tuple[bool, float | None], str] = {}  # (retrieval, sweep rate) -> hints artifact id
     trained: dict[tuple[str, str], list[tuple[str, str, float | None]]] = {}  # cell -> (stage, hints key, rate)
-    replay: dict[tuple[tuple[str, str], float | None], dict[str, str]] = {}  # (cell, rate) -> {hints: topped}
+    replay: dict[tuple[tuple[str, str], float | None], list[str]] = {}  # (cell, rate) -> topped-up hints ids
 
     def record(stage: str, artifact: Artifact, created: bool, t0: float) -> StageRun:
         run = StageRun(stage, artifact, created, time.perf_counter() - t0)
@@ -210,12 +210,12 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
                     continue
                 topped = gen_hints(home, variant.config, kb=kb_id, top_up=sources, base_hints=base)
                 record(stage, topped.artifact, topped.created, t0)
-                replay.setdefault((cell, variant.rate), {})[base] = topped.artifact.id
+                replay.setdefault((cell, variant.rate), []).append(topped.artifact.id)
             elif stage.startswith("eval/"):
                 cell, rate = evals[stage]
                 refs = [wait(name).artifact.id for name, _, r in trained[cell] if r is None or r == rate]
                 pending[stage] = (engine.submit(eval_task, str(home), refs, profile.eval.config(),
-                                                profile.eval.workers, replay.get((cell, rate), {}),
+                                                profile.eval.workers, replay.get((cell, rate), []),
                                                 cpus=profile.eval.workers), t0)
                 if engine.inline:
                     wait(stage)
@@ -246,7 +246,7 @@ def train_task(home: str, train: TrainConfig, hints: str | None, workers: int | 
 
 
 def eval_task(home: str, refs: list[str], config: EvalConfig, workers: int,
-              replay: dict[str, str]) -> tuple[str, bool]:
+              replay: list[str]) -> tuple[str, bool]:
     """One cell's evaluation (an engine task): the eval artifact's id and whether this task built it."""
     from hcrmp_data.rl.stage import evaluate_checkpoints
 

@@ -31,7 +31,7 @@ import json
 import math
 import shutil
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -598,12 +598,12 @@ def open_checkpoint(store: Any, ref: str) -> _Checkpoint:
 
 
 def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConfig, workers: int = 1,
-                         replay_hints: Mapping[str, str] | None = None) -> StageResult:
+                         replay_hints: Sequence[str] = ()) -> StageResult:
     """Evaluate checkpoints on the fixed seeds and write (or find) the eval artifact.
 
     Args:
-        replay_hints: training hints id -> a topped-up version of it (``gen-hints --top-up``): the
-            checkpoints that trained on the first replay the second, so conditions first met in
+        replay_hints: topped-up hints ids (``gen-hints --top-up``); the checkpoints that trained on
+            the version one of them extends replay it instead, so conditions first met in
             training are answered from the memory bank at evaluation, as the SCM would have them.
     """
     import hcrmp_data.rl.schemas  # noqa: F401
@@ -616,7 +616,7 @@ def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConf
     store = Store(home)
     ckpts = [open_checkpoint(store, r) for r in refs]
     ckpts = sorted({c.artifact.id: c for c in ckpts}.values(), key=lambda c: c.artifact.id)
-    replay = _replayed(store, ckpts, dict(replay_hints or {}))
+    replay = _replayed(store, ckpts, replay_hints)
     ckpts = [dataclasses.replace(c, hints_path=str(store.path_for(replay[_hints_id(c)])))
              if _hints_id(c) in replay else c for c in ckpts]
     scenario = config.scenario or _same(ckpts, "scenario", "--scenario")
@@ -664,20 +664,19 @@ def _hints_id(ckpt: _Checkpoint) -> str | None:
     return Path(ckpt.hints_path).name if ckpt.hints_path else None
 
 
-def _replayed(store: Any, ckpts: Sequence[_Checkpoint], replay: dict[str, str]) -> dict[str, str]:
-    """``replay`` checked: each value a hints artifact topped up (directly or in steps) from its key."""
+def _replayed(store: Any, ckpts: Sequence[_Checkpoint], topped_ids: Sequence[str]) -> dict[str, str]:
+    """Training hints id -> the topped-up id that extends it (directly or in steps), for each of ``topped_ids``."""
     used = {_hints_id(c) for c in ckpts}
-    for base, topped in replay.items():
-        if base not in used:
-            raise ConfigError(f"eval: replay hints {base} -> {topped}: no checkpoint given was trained on {base}")
-        artifact = store.open(topped)
-        chain = artifact
-        while chain.summary.get("topped_up_from") not in (None, base):
+    out: dict[str, str] = {}
+    for ref in topped_ids:
+        topped = chain = store.open(ref)
+        while chain.id not in used and chain.summary.get("topped_up_from"):
             chain = store.open(str(chain.summary["topped_up_from"]))
-        if artifact.kind != "hints" or chain.summary.get("topped_up_from") != base:
-            raise ConfigError(f"eval: {artifact.id} is not a top-up of {base} (gen-hints --top-up RUN --hints "
-                              f"{base} writes one)")
-    return {base: store.resolve(topped) for base, topped in replay.items()}
+        if topped.kind != "hints" or chain.id == topped.id or chain.id not in used:
+            raise ConfigError(f"eval: replay hints {topped.id} is not a top-up (gen-hints --top-up) of the hints "
+                              "any given checkpoint was trained on")
+        out[chain.id] = topped.id
+    return out
 
 
 def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:

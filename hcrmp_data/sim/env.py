@@ -90,14 +90,12 @@ class HcrmpDrivingEnv(gym.Env):
         self._geometry = road_geometry(str(self._net))
         self._log_dir = Path(log_dir) if log_dir else logs_dir(resolve_home())
         self._session: SumoSession | None = None
-        vec_space = gym.spaces.Box(-observation.OBS_CLIP, observation.OBS_CLIP,
-                                   shape=(observation.obs_size(self.max_agents),), dtype=np.float32)
+        vec_space, self.action_space = observation.spaces(self.max_agents)
         if observation_mode == "vector":
             self.observation_space = vec_space
         else:
             bev = gym.spaces.Box(0, 255, shape=(3, observation.BEV_SIZE, observation.BEV_SIZE), dtype=np.uint8)
             self.observation_space = gym.spaces.Dict({"vector": vec_space, "bev": bev})
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.plan: TrafficPlan | None = None
         self._last_frame: dict[str, Any] = {}
         self._parked_rows: list[tuple[float, ...]] = []

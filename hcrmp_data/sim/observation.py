@@ -56,6 +56,18 @@ def obs_size(max_agents: int = DEFAULT_MAX_AGENTS) -> int:
     return len(EGO_FIELDS) + len(ROAD_FIELDS) + len(NAV_FIELDS) + len(AGENT_FEATURES) * max_agents
 
 
+def spaces(max_agents: int = DEFAULT_MAX_AGENTS) -> tuple[object, object]:
+    """The env's vector observation space and its action space (throttle/brake, steer in [-1, 1]).
+
+    One definition for the env and for anything that describes its data without starting SUMO
+    (the Minari export).
+    """
+    import gymnasium as gym
+
+    vector = gym.spaces.Box(-OBS_CLIP, OBS_CLIP, shape=(obs_size(max_agents),), dtype=np.float32)
+    return vector, gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
 def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: float, lane_heading: float,
                    lane_offset: float, rows: list[tuple[float, ...]]
                    ) -> tuple[list[float], tuple[float, float, float] | None]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,8 +32,11 @@ class MergeReport:
         return {"copied": self.copied, "same": self.same, "differs": self.differs}
 
 
-def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missing_inputs: bool = False) -> MergeReport:
+def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missing_inputs: bool = False,
+                 only: Collection[str] | None = None) -> MergeReport:
     """Copy every finished artifact of ``sources`` (homes) that ``into`` lacks; verify each first.
+
+    ``only``: copy just these ids (e.g. a run's checkpoints and the hints they replay).
 
     ``allow_missing_inputs``: accept artifacts whose inputs are in neither store (a partial store
     such as the shipped ``checkpoints/``: checkpoints and their hints, not the rollouts behind those).
@@ -49,6 +53,8 @@ def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missi
     for src in stores:
         found = src.list()  # oldest first: inputs before the artifacts built from them
         for artifact in found:
+            if only is not None and artifact.id not in only:
+                continue
             if into.exists(artifact.id):
                 theirs = artifact.manifest.get("content_hash")
                 ours = into.open(artifact.id).manifest.get("content_hash")

@@ -178,26 +178,34 @@ def register(group: click.Group) -> None:
     @click.argument("sources", nargs=-1, required=True, metavar="SRC_HOME...")
     @click.option("--allow-missing-inputs", is_flag=True,
                   help="Accept artifacts whose inputs are in neither home (a partial store, e.g. checkpoints/).")
+    @click.option("--kind", "kinds", multiple=True, metavar="KIND",
+                  help="Copy only artifacts of this kind (repeatable), e.g. --kind checkpoint --kind hints --kind kb "
+                       "to take the shipped checkpoints but evaluate them yourself.")
     @json_option
     @click.pass_obj
-    def merge_command(obj: Context, sources: tuple[str, ...], allow_missing_inputs: bool, as_json: bool) -> None:
+    def merge_command(obj: Context, sources: tuple[str, ...], allow_missing_inputs: bool, kinds: tuple[str, ...],
+                      as_json: bool) -> None:
         """Copy the artifacts of other homes (e.g. the shards of `repro --shard i/n`) into this one.
 
         \b
         Example, after `hcrmp-data --home shard1 repro --profile paper --shard 1/2` (and 2/2 elsewhere):
           hcrmp-data --home merged merge shard1 shard2
           hcrmp-data --home merged repro --profile paper     # finds every stage, writes the report
-        Each artifact is verified before it is copied; ids already here are kept. --json prints
-        {"copied": [ids], "same": [ids], "differs": [ids]} (differs: same id, other bytes: another platform).
+        Each artifact is verified before it is copied; ids already here are kept, except a pruned copy
+        (the shipped checkpoints/ leave out optimizer state), which a whole one fills in. --json prints
+        {"copied": [ids], "same": [ids], "differs": [ids], "filled": [ids]} (differs: same id, other
+        bytes: another platform).
         """
         from hcrmp_data.store import Store
         from hcrmp_data.store.merge import merge_stores
 
-        report = merge_stores(Store(obj.home), list(sources), allow_missing_inputs=allow_missing_inputs)
+        only = {a.id for src in sources for a in Store(src).list() if a.kind in kinds} if kinds else None
+        report = merge_stores(Store(obj.home), list(sources), allow_missing_inputs=allow_missing_inputs, only=only)
         if as_json:
             emit_json(report.to_dict())
             return
-        click.echo(f"copied {len(report.copied)}, already here {len(report.same)} into {obj.home}")
+        filled = f", filled in {len(report.filled)} pruned" if report.filled else ""
+        click.echo(f"copied {len(report.copied)}, already here {len(report.same)}{filled} into {obj.home}")
         for artifact_id in report.differs:
             click.echo(f"warning: {artifact_id} is here with other bytes (built on another platform?); kept this "
                        "side's copy", err=True)

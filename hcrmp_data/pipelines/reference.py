@@ -1,15 +1,18 @@
-"""Reference checkpoints: a profile's trained checkpoints, shipped in ``checkpoints/`` as a small store.
+"""Reference checkpoints: profile runs' trained checkpoints, shipped in ``checkpoints/`` as a small store.
 
-``checkpoints/`` is a home holding only what evaluation needs without training: every checkpoint of
-a profile run, the hints artifacts they replay and the KB those name. Their own inputs (the
-rollouts) are left out; a run rebuilds them, and their ids come out the same, so the checkpoints are
-found instead of trained::
+``checkpoints/`` is a home holding, per shipped profile, what its tables need without training:
+every checkpoint, the hints artifacts they replay (the top-ups too) and the KB those name, and the
+eval artifacts the report reads. The checkpoints are pruned (``store.prune``): their optimizer state,
+two thirds of their bytes and needed only to resume training, is left out. The rollouts are left out
+as well; a run rebuilds them, and their ids come out the same, so the rest is found, not rebuilt::
 
     hcrmp-data --home H merge --allow-missing-inputs checkpoints
-    hcrmp-data --home H repro --profile smoke        # rollouts, top-up, eval, report; no training
+    hcrmp-data --home H repro --profile smoke        # rollouts and the report; no training, no evaluation
 
 Write it (and the profile's lock file from the same run) with ``make reference``, i.e.
-``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``.
+``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``;
+``--from-home H`` ships a run already finished in ``H`` (paper-lite takes hours) instead of running it.
+Each profile's entry is replaced on its own; the other profiles' artifacts stay.
 """
 
 from __future__ import annotations
@@ -19,59 +22,86 @@ import json
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from hcrmp_data.store import Store
 from hcrmp_data.store.merge import _make_writable, merge_stores
+from hcrmp_data.store.prune import prune
 
-INDEX_FILE = "index.json"  # {"profile": NAME, "checkpoints": {stage: id}}
+INDEX_FILE = "index.json"  # {"profiles": {NAME: {stage: id}}}: the train/, top-up/ and eval/ stages shipped
+SHIPPED_PREFIXES = ("train/", "top-up/", "eval/")
+PRUNED_REASON = "optimizer and RNG state, needed only to resume training; left out of the shipped copy"
+
+
+def read_index(out: str | Path) -> dict[str, dict[str, str]]:
+    """``{profile: {stage: id}}`` of what ``out`` ships (empty when nothing is)."""
+    file = Path(out) / INDEX_FILE
+    return dict(json.loads(file.read_text())["profiles"]) if file.is_file() else {}
 
 
 def reference_ids(store: Store, artifacts: dict[str, str]) -> list[str]:
-    """The checkpoints of a run's ``{stage: id}`` and the hints and KB artifacts they name."""
+    """The shipped stages of a run's ``{stage: id}`` and every hints and KB artifact they name, inputs first."""
     wanted: list[str] = []
+
+    def add(aid: str) -> None:
+        if aid in wanted:
+            return
+        for ref in store.open(aid).inputs:
+            if ref.startswith(("hints-", "kb-")):
+                add(ref)
+        wanted.append(aid)
+
     for stage, aid in artifacts.items():
-        if stage.startswith("train/"):
-            checkpoint = store.open(aid)
-            hints = [i for i in checkpoint.inputs if i.startswith("hints-")]
-            kbs = {i for h in hints for i in store.open(h).inputs if i.startswith("kb-")}
-            for ref in (*sorted(kbs), *hints, *(i for i in checkpoint.inputs if i.startswith("kb-")), aid):
-                if ref not in wanted:
-                    wanted.append(ref)
+        if stage.startswith(SHIPPED_PREFIXES):
+            add(aid)
     return wanted
 
 
 def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | Path) -> list[str]:
-    """Copy the reference artifacts of a finished run under ``home`` into ``out``, replacing what was there."""
-    old = Store(out).root
-    if old.is_dir():
-        _make_writable(old)
-        shutil.rmtree(old)
+    """Copy the reference artifacts of a finished run under ``home`` into ``out``, in place of that profile's."""
+    out = Path(out)
+    index = read_index(out)
+    index.pop(profile, None)
     ids = reference_ids(Store(home), artifacts)
-    merge_stores(Store(out), [home], only=set(ids))
-    index = {"profile": profile, "checkpoints": {s: a for s, a in artifacts.items() if s.startswith("train/")}}
-    (Path(out) / INDEX_FILE).write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
+    keep = set(ids) | {i for stages in index.values() for i in reference_ids(Store(out), stages)}
+    target = Store(out)
+    for artifact in target.list() if target.root.is_dir() else []:
+        if artifact.id not in keep:  # the profile's previous run, shared with no other profile
+            _make_writable(artifact.path)
+            shutil.rmtree(artifact.path)
+    merge_stores(target, [home], only=set(ids))
+    for aid in ids:
+        if aid.startswith("checkpoint-"):
+            path = target.path_for(aid)
+            prune(path, {f"policy/{name}": PRUNED_REASON for name in ("training.safetensors",)
+                         if (path / "policy" / name).is_file()})
+    index[profile] = {s: a for s, a in artifacts.items() if s.startswith(SHIPPED_PREFIXES)}
+    doc: dict[str, Any] = {"profiles": dict(sorted(index.items()))}
+    (out / INDEX_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
     return ids
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Run ``--profile`` in a fresh home and ship its checkpoints to ``--out``."""
+    """Run ``--profile`` in a fresh home (or find it finished in ``--from-home``) and ship it to ``--out``."""
     from hcrmp_data.pipelines.config import load_profile
     from hcrmp_data.pipelines.runner import run_profile
+    from hcrmp_data.store.verify import verify, write_lock
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="smoke")
     parser.add_argument("--out", default="checkpoints")
     parser.add_argument("--lock", default=None, help="also pin every artifact of the run in this lock file")
+    parser.add_argument("--from-home", default=None,
+                        help="a home where the profile already ran to the end (its stages are found, not rerun)")
     args = parser.parse_args(argv)
     profile, _ = load_profile(args.profile)
-    with tempfile.TemporaryDirectory() as home:
+    with tempfile.TemporaryDirectory() as scratch:
+        home = Path(args.from_home) if args.from_home else Path(scratch)
         result = run_profile(home, profile)
         ids = ship(home, result.artifacts, profile.name, args.out)
         if args.lock:
-            from hcrmp_data.store.verify import verify, write_lock
-
-            write_lock(verify(home, Store(home)), Path(args.lock))
-        _make_writable(Path(home))
+            write_lock(verify(str(home), Store(home)), Path(args.lock))
+        _make_writable(Path(scratch))
     print(f"shipped {len(ids)} artifacts of profile {profile.name} into {args.out}"
           + (f"; wrote {args.lock}" if args.lock else ""))
 

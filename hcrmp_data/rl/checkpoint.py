@@ -33,11 +33,13 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from hcrmp_data.errors import HcrmpError
+from hcrmp_data.store.prune import PRUNED_NAME
 
 FORMAT = "hcrmp-ppo-checkpoint"
 FORMAT_VERSION = 1
 MANIFEST_NAMES = ("manifest.json", "checkpoint.json")  # a plain checkpoint directory's, one inside an artifact
-_FILES = ("config.json", "model.safetensors", "training.safetensors", "state.json")
+TRAINING_FILE = "training.safetensors"  # what resuming needs beyond evaluation; the one file a shipped copy prunes
+_FILES = ("config.json", "model.safetensors", TRAINING_FILE, "state.json")
 
 
 class CheckpointError(HcrmpError):
@@ -107,7 +109,7 @@ def save_checkpoint(
     training = {**opt_tensors, "rng/torch_cpu": rng["torch_cpu"].contiguous()}
 
     save_file({k: v.detach().contiguous() for k, v in model.items()}, tmp / "model.safetensors", header)
-    save_file(training, tmp / "training.safetensors", header)
+    save_file(training, tmp / TRAINING_FILE, header)
     _write_json(tmp / "config.json", dict(config))
     state = {
         "progress": dict(progress),
@@ -129,8 +131,13 @@ def save_checkpoint(
     return path
 
 
-def load_checkpoint(path: str | Path) -> Checkpoint:
-    """Read and verify a checkpoint directory; every failure is a ``CheckpointError`` naming the file."""
+def load_checkpoint(path: str | Path, *, training_state: bool = True) -> Checkpoint:
+    """Read and verify a checkpoint directory; every failure is a ``CheckpointError`` naming the file.
+
+    ``training_state=False`` reads what evaluation needs (config, weights, progress) and leaves the
+    optimizer and RNG state unread and empty: it also loads a shipped checkpoint whose
+    ``training.safetensors`` was pruned (``store.prune``) to save space.
+    """
     path = Path(path)
     manifest = _read_json(manifest_path(path))
     if manifest.get("format") != FORMAT:
@@ -141,18 +148,26 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             f"version {FORMAT_VERSION}; retrain, or load it with the hcrmp-data release that wrote it"
         )
     hashes = manifest.get("sha256", {})
-    for name in _FILES:
+    for name in _FILES if training_state else tuple(f for f in _FILES if f != TRAINING_FILE):
         file = path / name
         if not file.is_file():
-            raise CheckpointError(f"{file}: missing from the checkpoint")
+            pruned = name == TRAINING_FILE and (path.parent / PRUNED_NAME).is_file()
+            raise CheckpointError(
+                f"{file}: missing from the checkpoint"
+                + ("; its optimizer state was pruned (a shipped reference checkpoint): it evaluates, but to "
+                   "resume training merge the home that trained it (`hcrmp-data merge`) or retrain" if pruned else "")
+            )
         if _sha256(file) != hashes.get(name):
             raise CheckpointError(
                 f"{file}: sha256 does not match {manifest_path(path).name}; the file is corrupted or was replaced"
             )
 
     model = load_weights(path / "model.safetensors")
-    training = load_weights(path / "training.safetensors")
     state = _read_json(path / "state.json")
+    if not training_state:
+        return Checkpoint(config=_read_json(path / "config.json"), model=model, optimizer={}, rng={},
+                          progress=state["progress"])
+    training = load_weights(path / TRAINING_FILE)
     opt_state: dict[int, dict[str, Any]] = {}
     for key, tensor in training.items():
         if key.startswith("optimizer/"):

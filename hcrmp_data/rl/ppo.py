@@ -554,7 +554,7 @@ def checkpoint_dir_of(path: str | Path) -> Path:
 def load_policy(path: str | Path) -> ActorCritic:
     """The trained ActorCritic of a checkpoint directory or checkpoint artifact, in eval mode."""
     path = checkpoint_dir_of(path)
-    ckpt = load_checkpoint(path)
+    ckpt = load_checkpoint(path, training_state=False)  # weights only: a pruned shipped checkpoint loads too
     config = from_dict(PPOConfig, ckpt.config, where=f"{path}/config.json")
     layout = ckpt.progress.get("layout")
     if not layout:

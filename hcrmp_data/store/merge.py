@@ -4,6 +4,8 @@ Artifacts are immutable and named by what built them, so merging is copying the 
 lacks. Each is verified (hashes, id) before it is copied, copied into the temp area and renamed into
 place, so a killed merge leaves nothing that looks complete. An id present on both sides is left as
 it is; when its content hash differs (two platforms built it) the merge says so and keeps this side.
+The one exception: a pruned artifact here (``store.prune``) is replaced by a whole one of the same
+content hash, so merging the store that trained the shipped checkpoints restores their optimizer state.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hcrmp_data.errors import HcrmpError
+from hcrmp_data.store.prune import pruned_files
 from hcrmp_data.store.store import Store, _make_read_only
 from hcrmp_data.store.writer import fsync_dir
 
@@ -27,9 +30,10 @@ class MergeReport:
     copied: list[str] = field(default_factory=list)  # ids new here
     same: list[str] = field(default_factory=list)  # ids already here with the same content hash
     differs: list[str] = field(default_factory=list)  # ids here with another content hash (kept this side's)
+    filled: list[str] = field(default_factory=list)  # pruned here, replaced by the source's whole copy
 
     def to_dict(self) -> dict[str, Any]:
-        return {"copied": self.copied, "same": self.same, "differs": self.differs}
+        return {"copied": self.copied, "same": self.same, "differs": self.differs, "filled": self.filled}
 
 
 def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missing_inputs: bool = False,
@@ -55,11 +59,15 @@ def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missi
         for artifact in found:
             if only is not None and artifact.id not in only:
                 continue
+            fill = False
             if into.exists(artifact.id):
                 theirs = artifact.manifest.get("content_hash")
                 ours = into.open(artifact.id).manifest.get("content_hash")
-                (report.same if theirs == ours else report.differs).append(artifact.id)
-                continue
+                fill = theirs == ours and bool(pruned_files(into.path_for(artifact.id))) and not pruned_files(
+                    artifact.path)
+                if not fill:
+                    (report.same if theirs == ours else report.differs).append(artifact.id)
+                    continue
 
             def find(input_id: str, src: Store = src) -> Path | None:
                 for store in (src, into):
@@ -73,7 +81,7 @@ def merge_stores(into: Store, sources: list[str | os.PathLike[str]], allow_missi
                 raise HcrmpError(f"merge: {artifact.path}: {first.file or ''} {first.message}; nothing of it was "
                                  "copied (rebuild it in its home, or run `hcrmp-data verify` there)")
             _copy_in(into, artifact.path, artifact.id)
-            report.copied.append(artifact.id)
+            (report.filled if fill else report.copied).append(artifact.id)
     return report
 
 
@@ -87,9 +95,14 @@ def _copy_in(into: Store, path: Path, artifact_id: str) -> None:
     _make_writable(work)  # the copy keeps the source's read-only modes; moving a folder needs write on it
     final = into.path_for(artifact_id)
     final.parent.mkdir(parents=True, exist_ok=True)
+    old = into.tmp_root / f".merge-old-{artifact_id}"
+    if final.exists():  # a pruned copy being filled in: set it aside, never delete before the rename
+        shutil.rmtree(old, ignore_errors=True)
+        os.rename(final, old)
     os.rename(work, final)
     fsync_dir(final.parent)
     _make_read_only(final)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _make_writable(root: Path) -> None:

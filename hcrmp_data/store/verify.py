@@ -23,6 +23,7 @@ from hcrmp_data.store import hashing
 from hcrmp_data.store import platform as _platform
 from hcrmp_data.store.artifact import MANIFEST_NAME, looks_like_id, read_manifest
 from hcrmp_data.store.ids import id_from_manifest, is_artifact_id
+from hcrmp_data.store.prune import PRUNED_NAME, pruned_files
 from hcrmp_data.store.store import TMP_DIR, Store
 
 LOCK_VERSION = 1
@@ -183,6 +184,11 @@ def check_artifact(
     if path.name != check.id:
         check.problems.append(Problem(None, f"directory name {path.name!r} is not the artifact id"))
 
+    try:
+        pruned = pruned_files(path)
+    except HcrmpError as exc:
+        check.problems.append(Problem(PRUNED_NAME, str(exc)))
+        pruned = {}
     recorded: dict[str, str] = {}
     for entry in manifest.get("files") or []:
         rel, want = entry.get("path"), entry.get("hash")
@@ -192,7 +198,10 @@ def check_artifact(
         recorded[rel] = want
         file = path / rel
         if not file.is_file():
-            check.problems.append(Problem(rel, "file is missing"))
+            if rel in pruned:
+                check.warnings.append(f"{rel}: pruned ({pruned[rel]})")
+            else:
+                check.problems.append(Problem(rel, "file is missing"))
             continue
         try:
             if want.startswith(hashing.LOGICAL_SCHEME + ":"):
@@ -210,7 +219,7 @@ def check_artifact(
     check.files = recorded
     for file in sorted(p for p in path.rglob("*") if p.is_file()):
         rel = file.relative_to(path).as_posix()
-        if rel != MANIFEST_NAME and rel not in recorded:
+        if rel not in (MANIFEST_NAME, PRUNED_NAME) and rel not in recorded:
             check.problems.append(Problem(rel, "file is not in the manifest"))
     if recorded and hashing.combine_hashes(recorded) != check.content_hash:
         check.problems.append(Problem(MANIFEST_NAME, "content_hash does not match the file hashes"))

@@ -301,3 +301,13 @@ def test_dumps_toml_round_trips_awkward_values(tmp_path: Path) -> None:
     path = tmp_path / "x.toml"
     path.write_text(dumps_toml(data))
     assert load_toml(path) == data
+
+
+def test_merge_by_kind_copies_only_those_kinds(home: Path, built: dict[str, str], tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    code, out, _ = run(other, "merge", "--kind", "clitest_kb", str(home), "--json")
+    assert code == 0 and json.loads(out)["copied"] == [built["kb"]]
+    assert not Store(other).exists(built["rollout"])
+    code, out, _ = run(other, "merge", str(home), "--json")
+    assert code == 0 and json.loads(out) == {"copied": [built["rollout"]], "same": [built["kb"]], "differs": [],
+                                             "filled": []}

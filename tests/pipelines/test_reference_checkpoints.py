@@ -1,5 +1,6 @@
-"""The shipped ``checkpoints/``: a partial store that merges, verifies, matches the current smoke profile's
-training ids (so a change to training invalidates it loudly) and evaluates without training."""
+"""The shipped ``checkpoints/``: a partial store that merges, verifies, matches the current profiles'
+training ids (so a change to training invalidates it loudly) and evaluates without training, its
+checkpoints pruned of their optimizer state."""
 
 from __future__ import annotations
 
@@ -11,12 +12,18 @@ from click.testing import CliRunner
 
 from hcrmp_data.cli import cli
 from hcrmp_data.pipelines import load_profile
-from hcrmp_data.pipelines.reference import INDEX_FILE
+from hcrmp_data.pipelines.reference import read_index
 from hcrmp_data.store import Store
+from hcrmp_data.store.prune import pruned_files
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints"
-REGENERATE = "make reference"
+REGENERATE = "make reference (paper-lite: python -m hcrmp_data.pipelines.reference --profile paper-lite --from-home H)"
+INDEX = read_index(SHIPPED)
+
+
+def _checkpoints(stages: dict[str, str]) -> dict[str, str]:
+    return {s: a for s, a in stages.items() if s.startswith("train/")}
 
 
 def _invoke(home: Path, *args: str) -> dict:
@@ -33,47 +40,56 @@ def home(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return target
 
 
-def test_every_checkpoint_of_the_index_is_shipped_and_verifies(home: Path) -> None:
-    index = json.loads((SHIPPED / INDEX_FILE).read_text())
+def test_every_artifact_of_the_index_is_shipped_and_verifies(home: Path) -> None:
+    assert "smoke" in INDEX
     store = Store(home)
-    assert set(index["checkpoints"].values()) == {a.id for a in store.list("checkpoint")}
+    shipped = {i for stages in INDEX.values() for i in _checkpoints(stages).values()}
+    assert shipped == {a.id for a in store.list("checkpoint")}
+    assert all(store.exists(i) for stages in INDEX.values() for i in stages.values())
     report = _invoke(home, "verify", str(home), "--allow-missing-inputs")
-    assert report["ok"]
+    assert report["ok"], report["failures"]
 
 
-def test_shipped_checkpoints_are_the_current_smoke_profiles(home: Path) -> None:
-    from hcrmp_data.rl.stage import train_spec
+def test_shipped_checkpoints_leave_out_only_their_optimizer_state(home: Path) -> None:
+    for checkpoint in Store(home).list("checkpoint"):
+        assert list(pruned_files(checkpoint.path)) == ["policy/training.safetensors"], checkpoint.id
+        assert (checkpoint.path / "policy" / "model.safetensors").is_file()
 
-    index = json.loads((SHIPPED / INDEX_FILE).read_text())
-    profile, _ = load_profile(index["profile"])
-    runs = {name: train for name, train, _ in profile.train_runs()}
-    assert set(index["checkpoints"]) == set(runs), f"profile changed: regenerate with {REGENERATE}"
-    store = Store(home)
+
+@pytest.mark.parametrize("profile_name", sorted(INDEX))
+def test_shipped_checkpoints_are_the_current_profiles(home: Path, profile_name: str) -> None:
     from hcrmp_data.kb.build import kb_spec
     from hcrmp_data.kb.corpus import load_corpus
     from hcrmp_data.kb.embedders import make_embedder
+    from hcrmp_data.rl.stage import train_spec
 
+    profile, _ = load_profile(profile_name)
+    runs = {name: train for name, train, _ in profile.train_runs()}
+    checkpoints = _checkpoints(INDEX[profile_name])
+    assert set(checkpoints) == set(runs), f"profile changed: regenerate with {REGENERATE}"
+    store = Store(home)
     embedder = make_embedder(profile.kb.embedder, profile.kb.embedder_options())
     kb_id = kb_spec(load_corpus(profile.kb.corpus), embedder, int(embedder.dim)).id
-    assert [a.id for a in store.list("kb")] == [kb_id], f"the KB changed: regenerate with {REGENERATE}"
-    for stage, aid in index["checkpoints"].items():
+    assert kb_id in {a.id for a in store.list("kb")}, f"the KB changed: regenerate with {REGENERATE}"
+    for stage, aid in checkpoints.items():
         hints = next((i for i in store.open(aid).inputs if i.startswith("hints-")), None)
         spec, *_ = train_spec(home, runs[stage], hints)
         assert spec.id == aid, f"{stage}: training now gives {spec.id}; regenerate with {REGENERATE}"
 
 
 def test_a_shipped_checkpoint_evaluates_without_training(home: Path) -> None:
-    index = json.loads((SHIPPED / INDEX_FILE).read_text())
-    hcrmp = index["checkpoints"]["train/hcrmp/trilemma/medium/seed0"]
+    hcrmp = INDEX["smoke"]["train/hcrmp/trilemma/medium/seed0"]
     doc = _invoke(home, "eval", "--checkpoint", hcrmp, "--episodes", "1")
     assert doc["metrics"][0]["method"] == "hcrmp" and doc["metrics"][0]["episodes"] == 1
 
 
-def test_smoke_lock_pins_the_run_that_shipped_them() -> None:
-    lock = json.loads((ROOT / "pipelines" / "smoke.lock").read_text())
-    index = json.loads((SHIPPED / INDEX_FILE).read_text())
-    pinned = {aid for aid, entry in lock["artifacts"].items() if entry["kind"] == "checkpoint"}
-    assert pinned == set(index["checkpoints"].values()), f"regenerate both with {REGENERATE}"
-    for aid in pinned:
+@pytest.mark.parametrize("profile_name", sorted(INDEX))
+def test_each_profiles_lock_pins_the_run_that_shipped_it(profile_name: str) -> None:
+    lock = json.loads((ROOT / "pipelines" / f"{profile_name}.lock").read_text())
+    stages = INDEX[profile_name]
+    pinned = {aid for aid, entry in lock["artifacts"].items() if entry["kind"] in ("checkpoint", "eval")}
+    assert pinned == {a for s, a in stages.items() if s.startswith(("train/", "eval/"))}, \
+        f"regenerate both with {REGENERATE}"
+    for aid in stages.values():
         manifest = json.loads((Store(SHIPPED).path_for(aid) / "manifest.json").read_text())
         assert manifest["content_hash"] == lock["artifacts"][aid]["content_hash"]

@@ -143,6 +143,18 @@ def test_other_format_versions_and_missing_files_are_named(tmp_path: Path) -> No
         load_checkpoint(tmp_path / "nowhere")
 
 
+def test_without_training_state_a_checkpoint_loads_its_weights_only(tmp_path: Path) -> None:
+    """What evaluation reads: a shipped copy whose training.safetensors was pruned still loads."""
+    model, _, _ = _save(tmp_path / "ckpt")
+    (tmp_path / "ckpt" / "training.safetensors").unlink()
+    ckpt = load_checkpoint(tmp_path / "ckpt", training_state=False)
+    assert ckpt.optimizer == {} and ckpt.rng == {} and ckpt.progress["update"] == 3
+    for key, value in model.state_dict().items():
+        assert torch.equal(ckpt.model[key], value), key
+    with pytest.raises(CheckpointError, match="training.safetensors: missing"):
+        load_checkpoint(tmp_path / "ckpt")  # resuming needs it
+
+
 def test_the_rl_package_never_unpickles() -> None:
     """Static guard: no pickle, and any torch.load must pass weights_only=True."""
     package = Path(__file__).resolve().parents[2] / "hcrmp_data" / "rl"

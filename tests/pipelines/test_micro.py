@@ -33,9 +33,11 @@ class Run:
 
 
 def _repro(home: Path, profile: str = "micro") -> Run:
-    result = CliRunner().invoke(cli, ["--home", str(home), "repro", "--profile", profile, "--json"],
-                                catch_exceptions=False)
-    assert result.exit_code == 0, result.output
+    """A run in its own process, as a user's is: what this test process imported (libsumo, from the sim
+    tests) must not reach the manifests' policy checks."""
+    result = subprocess.run([sys.executable, "-m", "hcrmp_data", "--home", str(home), "repro", "--profile", profile,
+                             "--json"], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
     return Run(home, json.loads(result.stdout), result.stderr)
 
 

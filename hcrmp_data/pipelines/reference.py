@@ -11,7 +11,8 @@ as well; a run rebuilds them, and their ids come out the same, so the rest is fo
 
 Write it (and the profile's lock file from the same run) with ``make reference``, i.e.
 ``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``;
-``--from-home H`` ships a run already finished in ``H`` (paper-lite takes hours) instead of running it.
+``--from-home H`` ships a run already finished in ``H`` (paper-lite takes hours) instead of running it,
+and ``--shard i/n`` (repeatable) ships just those finished shards' cells, whole cells only.
 Each profile's entry is replaced on its own; the other profiles' artifacts stay.
 """
 
@@ -84,7 +85,7 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
 def main(argv: list[str] | None = None) -> None:
     """Run ``--profile`` in a fresh home (or find it finished in ``--from-home``) and ship it to ``--out``."""
     from hcrmp_data.pipelines.config import load_profile
-    from hcrmp_data.pipelines.runner import run_profile
+    from hcrmp_data.pipelines.runner import Shard, run_profile
     from hcrmp_data.store.verify import verify, write_lock
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -93,12 +94,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--lock", default=None, help="also pin every artifact of the run in this lock file")
     parser.add_argument("--from-home", default=None,
                         help="a home where the profile already ran to the end (its stages are found, not rerun)")
+    parser.add_argument("--shard", action="append", default=[], metavar="I/N",
+                        help="ship only these shards' cells (repeatable; with --from-home, where they finished)")
     args = parser.parse_args(argv)
     profile, _ = load_profile(args.profile)
     with tempfile.TemporaryDirectory() as scratch:
         home = Path(args.from_home) if args.from_home else Path(scratch)
-        result = run_profile(home, profile)
-        ids = ship(home, result.artifacts, profile.name, args.out)
+        artifacts: dict[str, str] = {}
+        for shard in [Shard.parse(text) for text in args.shard] or [None]:
+            artifacts.update(run_profile(home, profile, shard=shard).artifacts)
+        ids = ship(home, artifacts, profile.name, args.out)
         if args.lock:
             write_lock(verify(str(home), Store(home)), Path(args.lock))
         _make_writable(Path(scratch))

@@ -64,9 +64,12 @@ def test_shipped_checkpoints_are_the_current_profiles(home: Path, profile_name: 
     from hcrmp_data.rl.stage import train_spec
 
     profile, _ = load_profile(profile_name)
-    runs = {name: train for name, train, _ in profile.train_runs()}
     checkpoints = _checkpoints(INDEX[profile_name])
-    assert set(checkpoints) == set(runs), f"profile changed: regenerate with {REGENERATE}"
+    shipped_cells = {(t.scenario, t.density) for name, t, _ in profile.train_runs() if name in checkpoints}
+    runs = {name: t for name, t, _ in profile.train_runs() if (t.scenario, t.density) in shipped_cells}
+    assert set(checkpoints) == set(runs), f"profile changed: regenerate with {REGENERATE}"  # whole cells only
+    if profile_name == "smoke":
+        assert len(runs) == len(profile.train_runs())
     store = Store(home)
     embedder = make_embedder(profile.kb.embedder, profile.kb.embedder_options())
     kb_id = kb_spec(load_corpus(profile.kb.corpus), embedder, int(embedder.dim)).id

@@ -1,13 +1,13 @@
 """Reference checkpoints: profile runs' trained checkpoints, shipped in ``checkpoints/`` as a small store.
 
 ``checkpoints/`` is a home holding, per shipped profile, what its tables need without training:
-every checkpoint, the hints artifacts they replay (the top-ups too) and the KB those name, and the
-eval artifacts the report reads. The checkpoints are pruned (``store.prune``): their optimizer state,
+every checkpoint, the hints artifacts they replay (the top-ups too) and the KB those name, the eval
+artifacts the report reads, and the report (read ``artifacts/report/<id>/report.md`` as it is). The checkpoints are pruned (``store.prune``): their optimizer state,
 two thirds of their bytes and needed only to resume training, is left out. The rollouts are left out
 as well; a run rebuilds them, and their ids come out the same, so the rest is found, not rebuilt::
 
     hcrmp-data --home H merge --allow-missing-inputs checkpoints
-    hcrmp-data --home H repro --profile smoke        # rollouts and the report; no training, no evaluation
+    hcrmp-data --home H repro --profile smoke        # rebuilds the rollouts, finds everything else
 
 Write it (and the profile's lock file from the same run) with ``make reference``, i.e.
 ``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``;
@@ -29,8 +29,8 @@ from hcrmp_data.store import Store
 from hcrmp_data.store.merge import _make_writable, merge_stores
 from hcrmp_data.store.prune import prune
 
-INDEX_FILE = "index.json"  # {"profiles": {NAME: {stage: id}}}: the train/, top-up/ and eval/ stages shipped
-SHIPPED_PREFIXES = ("train/", "top-up/", "eval/")
+INDEX_FILE = "index.json"  # {"profiles": {NAME: {stage: id}}}: the train/, top-up/, eval/ and report stages
+SHIPPED_PREFIXES = ("train/", "top-up/", "eval/", "report")
 PRUNED_REASON = "optimizer and RNG state, needed only to resume training; left out of the shipped copy"
 
 

@@ -90,8 +90,8 @@ def test_a_shipped_checkpoint_evaluates_without_training(home: Path) -> None:
 def test_each_profiles_lock_pins_the_run_that_shipped_it(profile_name: str) -> None:
     lock = json.loads((ROOT / "pipelines" / f"{profile_name}.lock").read_text())
     stages = INDEX[profile_name]
-    pinned = {aid for aid, entry in lock["artifacts"].items() if entry["kind"] in ("checkpoint", "eval")}
-    assert pinned == {a for s, a in stages.items() if s.startswith(("train/", "eval/"))}, \
+    pinned = {aid for aid, entry in lock["artifacts"].items() if entry["kind"] in ("checkpoint", "eval", "report")}
+    assert pinned == {a for s, a in stages.items() if s.startswith(("train/", "eval/", "report"))}, \
         f"regenerate both with {REGENERATE}"
     for aid in stages.values():
         manifest = json.loads((Store(SHIPPED).path_for(aid) / "manifest.json").read_text())

@@ -2,9 +2,11 @@
 
 ``checkpoints/`` is a home holding, per shipped profile, what its tables need without training:
 every checkpoint, the hints artifacts they replay (the top-ups too) and the KB those name, the eval
-artifacts the report reads, and the report (read ``artifacts/report/<id>/report.md`` as it is). The checkpoints are pruned (``store.prune``): their optimizer state,
-two thirds of their bytes and needed only to resume training, is left out. The rollouts are left out
-as well; a run rebuilds them, and their ids come out the same, so the rest is found, not rebuilt::
+artifacts the report reads, and the report (read ``artifacts/report/<id>/report.md`` as it is).
+Both are pruned (``store.prune``): a checkpoint's optimizer state, two thirds of its bytes and needed
+only to resume training, and an evaluation's per-step log, which the report does not read, are left
+out. So are the rollouts; a run rebuilds them, and their ids come out the same, so the rest is found,
+not rebuilt::
 
     hcrmp-data --home H merge --allow-missing-inputs checkpoints
     hcrmp-data --home H repro --profile smoke        # rebuilds the rollouts, finds everything else
@@ -31,7 +33,8 @@ from hcrmp_data.store.prune import prune
 
 INDEX_FILE = "index.json"  # {"profiles": {NAME: {stage: id}}}: the train/, top-up/, eval/ and report stages
 SHIPPED_PREFIXES = ("train/", "top-up/", "eval/", "report")
-PRUNED_REASON = "optimizer and RNG state, needed only to resume training; left out of the shipped copy"
+PRUNED_TRAINING = "optimizer and RNG state, needed only to resume training; left out of the shipped copy"
+PRUNED_STEPS = "the evaluation's per-step log, which the report does not read; left out of the shipped copy"
 
 
 def read_index(out: str | Path) -> dict[str, dict[str, str]]:
@@ -72,10 +75,14 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
             shutil.rmtree(artifact.path)
     merge_stores(target, [home], only=set(ids))
     for aid in ids:
-        if aid.startswith("checkpoint-"):
-            path = target.path_for(aid)
-            prune(path, {f"policy/{name}": PRUNED_REASON for name in ("training.safetensors",)
-                         if (path / "policy" / name).is_file()})
+        artifact = target.open(aid)
+        if artifact.kind == "checkpoint":
+            files = {"policy/training.safetensors": PRUNED_TRAINING}
+        elif artifact.kind == "eval":
+            files = dict.fromkeys(artifact.manifest["tables"]["steps"]["files"], PRUNED_STEPS)
+        else:
+            continue
+        prune(artifact.path, {rel: why for rel, why in files.items() if (artifact.path / rel).is_file()})
     index[profile] = {s: a for s, a in artifacts.items() if s.startswith(SHIPPED_PREFIXES)}
     doc: dict[str, Any] = {"profiles": dict(sorted(index.items()))}
     (out / INDEX_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     import pyarrow.dataset as ds
 
 MANIFEST_NAME = "manifest.json"
+PRUNED_NAME = "pruned.json"  # files a shipped copy leaves out, and why (hcrmp_data.store.prune)
 MANIFEST_VERSION = 1
 REQUIRED_FIELDS = ("manifest_version", "id", "kind", "format_version", "impl_version", "config", "inputs")
 
@@ -51,6 +52,21 @@ def read_manifest(path: Path) -> dict[str, Any]:
             f"reads ({MANIFEST_VERSION}); upgrade hcrmp-data"
         )
     return manifest
+
+
+def pruned_files(path: str | Path) -> dict[str, str]:
+    """``{relpath: reason}`` of the files left out of the artifact at ``path`` (empty when it is whole)."""
+    file = Path(path) / PRUNED_NAME
+    if not file.is_file():
+        return {}
+    try:
+        doc = json.loads(file.read_text(encoding="utf-8"))
+        files = doc["files"]
+        if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in files.items()):
+            raise TypeError("files is not an object of strings")
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise HcrmpError(f"{file}: malformed ({exc}); it must be {{\"files\": {{relpath: reason}}}}") from exc
+    return dict(files)
 
 
 class Artifact:
@@ -173,8 +189,17 @@ class Artifact:
         return self.path / relpath
 
     def table_paths(self, name: str) -> list[Path]:
-        """The Parquet file(s) of one table, in order."""
-        return [self.path / p for p in self._table_entry(name)["files"]]
+        """The Parquet file(s) of one table, in order; HcrmpError when this copy was pruned of them."""
+        paths = [self.path / p for p in self._table_entry(name)["files"]]
+        if paths and not paths[0].is_file():
+            pruned = pruned_files(self.path)
+            rel = paths[0].relative_to(self.path).as_posix()
+            if rel in pruned:
+                raise HcrmpError(
+                    f"artifact {self.id}: table {name!r} was left out of this copy ({pruned[rel]}); merge the "
+                    "home that built it (`hcrmp-data merge`), or rebuild it with the command that made it"
+                )
+        return paths
 
     def parquet_glob(self, name: str) -> str:
         """A path or glob for ``read_parquet`` in DuckDB or Polars, covering all parts of a table."""

@@ -1,7 +1,9 @@
 """Pruned artifacts: a copy that leaves out files a reader of it does not need, and says so.
 
 Shipping reference checkpoints is the case: evaluating a policy needs its weights, not the
-optimizer state kept for resuming training, which is two thirds of the bytes. A pruned artifact
+optimizer state kept for resuming training (two thirds of a checkpoint's bytes), and the report
+needs an evaluation's episodes and metrics, not its per-step log (nearly all of its bytes). Reading
+a pruned table raises an error that says so. A pruned artifact
 keeps its manifest untouched (same id, same content hash, so locks and lineage still hold) and gains
 ``pruned.json``, ``{"files": {relpath: reason}}``. ``verify`` and ``merge`` accept a listed file's
 absence (a warning that names the reason); every file that is there is still checked, and a merge
@@ -14,24 +16,9 @@ import json
 from pathlib import Path
 
 from hcrmp_data.errors import HcrmpError
-from hcrmp_data.store.artifact import read_manifest
+from hcrmp_data.store.artifact import PRUNED_NAME, pruned_files, read_manifest
 
-PRUNED_NAME = "pruned.json"
-
-
-def pruned_files(path: str | Path) -> dict[str, str]:
-    """``{relpath: reason}`` of the files left out of the artifact at ``path`` (empty when it is whole)."""
-    file = Path(path) / PRUNED_NAME
-    if not file.is_file():
-        return {}
-    try:
-        doc = json.loads(file.read_text(encoding="utf-8"))
-        files = doc["files"]
-        if not isinstance(files, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in files.items()):
-            raise TypeError("files is not an object of strings")
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise HcrmpError(f"{file}: malformed ({exc}); it must be {{\"files\": {{relpath: reason}}}}") from exc
-    return dict(files)
+__all__ = ["PRUNED_NAME", "prune", "pruned_files"]
 
 
 def prune(path: str | Path, files: dict[str, str]) -> list[str]:

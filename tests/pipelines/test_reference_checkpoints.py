@@ -50,10 +50,15 @@ def test_every_artifact_of_the_index_is_shipped_and_verifies(home: Path) -> None
     assert report["ok"], report["failures"]
 
 
-def test_shipped_checkpoints_leave_out_only_their_optimizer_state(home: Path) -> None:
-    for checkpoint in Store(home).list("checkpoint"):
+def test_shipped_copies_leave_out_only_optimizer_state_and_eval_steps(home: Path) -> None:
+    store = Store(home)
+    for checkpoint in store.list("checkpoint"):
         assert list(pruned_files(checkpoint.path)) == ["policy/training.safetensors"], checkpoint.id
         assert (checkpoint.path / "policy" / "model.safetensors").is_file()
+    for evaluation in store.list("eval"):
+        assert list(pruned_files(evaluation.path)) == evaluation.manifest["tables"]["steps"]["files"]
+        assert evaluation.table("episodes").num_rows > 0  # what the report reads is all there
+    assert not [a.id for a in store.list() if a.kind not in ("checkpoint", "eval") and pruned_files(a.path)]
 
 
 @pytest.mark.parametrize("profile_name", sorted(INDEX))

@@ -43,6 +43,16 @@ def test_a_pruned_artifact_keeps_its_id_and_verifies_with_a_warning(store: Store
     assert not list(path.parent.glob(".*.tmp"))  # the marker's temp file was renamed into place
 
 
+def test_reading_a_pruned_table_says_it_was_left_out(store: Store) -> None:
+    path = _build(store)
+    artifact = store.open(path.name)
+    (table,) = artifact.manifest["tables"]["steps"]["files"]
+    prune(path, {table: "per-step log"})
+    with pytest.raises(HcrmpError, match="table 'steps' was left out of this copy \\(per-step log\\)"):
+        store.open(path.name).table("steps")
+    assert store.open(path.name).file("state/weights.bin").read_bytes() == b"\x02" * 512
+
+
 def test_files_that_remain_are_still_checked(store: Store) -> None:
     path = _build(store)
     prune(path, {"state/optimizer.bin": "resume-only state"})

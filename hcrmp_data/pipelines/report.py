@@ -436,11 +436,12 @@ def _method_label(row: dict[str, Any]) -> str:
 
 
 def _paper_fmt(row: dict[str, Any], metrics: Sequence[str], sep: str = " / ") -> str:
-    """The paper's numbers of ``row``'s cell as ``a / b (Tn)``, or the no-number mark."""
+    """The paper's numbers of ``row``'s cell as ``a / b (Tn)``, or the no-number mark; ``-`` for a metric the
+    cell's table lacks (Table 1 has SR and CR only)."""
     cell = row.get("paper", {})
     if "values" not in cell:
         return NO_PAPER
-    return sep.join(_fmt(cell["values"][m], 1 if m in ("SR", "CR") else 2) for m in metrics) + f" (T{cell['table']})"
+    return sep.join(_fmt(cell["values"].get(m), 1 if m in ("SR", "CR") else 2) for m in metrics) + f" (T{cell['table']})"
 
 
 def _paper_markdown(paper: dict[str, Any]) -> list[str]:

@@ -218,3 +218,10 @@ def test_the_data_file_ships_with_the_package() -> None:
     patterns = pyproject["tool"]["setuptools"]["package-data"]["hcrmp_data"]
     assert any(fnmatch.fnmatch(f"pipelines/{rp.PAPER_FILE}", p) for p in patterns)
     assert rp.paper_bytes() == (ROOT / "hcrmp_data" / "pipelines" / rp.PAPER_FILE).read_bytes()
+
+
+def test_a_paper_cell_without_a_metric_shows_a_dash() -> None:
+    """Table 3 asks for SR / CR / AS; hcrmp's paper cell outside Table 2 is Table 1's, which has no AS."""
+    row = {"paper": {"table": 1, "values": {"SR": 80.0, "CR": 20.0}}}
+    assert rp._paper_fmt(row, ("SR", "CR", "AS")) == "80.0 / 20.0 / - (T1)"
+    assert rp._paper_fmt({}, ("SR",)) == rp.NO_PAPER

@@ -25,7 +25,6 @@ import json
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any
 
 from hcrmp_data.store import Store
 from hcrmp_data.store.merge import _make_writable, merge_stores
@@ -69,7 +68,7 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
     ids = reference_ids(Store(home), artifacts)
     keep = set(ids) | {i for stages in index.values() for i in reference_ids(Store(out), stages)}
     target = Store(out)
-    for artifact in target.list() if target.root.is_dir() else []:
+    for artifact in target.list():
         if artifact.id not in keep:  # the profile's previous run, shared with no other profile
             _make_writable(artifact.path)
             shutil.rmtree(artifact.path)
@@ -84,8 +83,7 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
             continue
         prune(artifact.path, {rel: why for rel, why in files.items() if (artifact.path / rel).is_file()})
     index[profile] = {s: a for s, a in artifacts.items() if s.startswith(SHIPPED_PREFIXES)}
-    doc: dict[str, Any] = {"profiles": dict(sorted(index.items()))}
-    (out / INDEX_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    (out / INDEX_FILE).write_text(json.dumps({"profiles": index}, indent=2, sort_keys=True) + "\n")
     return ids
 
 

@@ -441,7 +441,8 @@ def _paper_fmt(row: dict[str, Any], metrics: Sequence[str], sep: str = " / ") ->
     cell = row.get("paper", {})
     if "values" not in cell:
         return NO_PAPER
-    return sep.join(_fmt(cell["values"].get(m), 1 if m in ("SR", "CR") else 2) for m in metrics) + f" (T{cell['table']})"
+    values = cell["values"]
+    return sep.join(_fmt(values.get(m), 1 if m in ("SR", "CR") else 2) for m in metrics) + f" (T{cell['table']})"
 
 
 def _paper_markdown(paper: dict[str, Any]) -> list[str]:

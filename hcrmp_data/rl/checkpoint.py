@@ -33,7 +33,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from hcrmp_data.errors import HcrmpError
-from hcrmp_data.store.prune import PRUNED_NAME
+from hcrmp_data.store.artifact import pruned_files
 
 FORMAT = "hcrmp-ppo-checkpoint"
 FORMAT_VERSION = 1
@@ -151,7 +151,7 @@ def load_checkpoint(path: str | Path, *, training_state: bool = True) -> Checkpo
     for name in _FILES if training_state else tuple(f for f in _FILES if f != TRAINING_FILE):
         file = path / name
         if not file.is_file():
-            pruned = name == TRAINING_FILE and (path.parent / PRUNED_NAME).is_file()
+            pruned = name == TRAINING_FILE and f"{path.name}/{name}" in pruned_files(path.parent)
             raise CheckpointError(
                 f"{file}: missing from the checkpoint"
                 + ("; its optimizer state was pruned (a shipped reference checkpoint): it evaluates, but to "

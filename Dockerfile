@@ -9,11 +9,12 @@
 # constraints.txt like everything else, so the image installs the same versions as `make`.
 FROM python:3.11-slim-bookworm
 
-# libsumo's shared library links X11 and OpenGL client libraries (no display is ever opened).
+# libsumo's shared library links X11 and OpenGL client libraries (no display is ever opened). gcc builds
+# the env's C kernels (hcrmp_data/sim/_native.c; without it the install falls back to the slower Python ones).
 # Debian package versions are left to the bookworm release: pinning them breaks on every point release.
 # hadolint ignore=DL3008
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends libgl1 libx11-6 libxext6 libxrender1 libexpat1 \
+    && apt-get install -y --no-install-recommends libgl1 libx11-6 libxext6 libxrender1 libexpat1 gcc libc6-dev \
     && rm -rf /var/lib/apt/lists/*
 
 ENV PIP_NO_CACHE_DIR=1 \
@@ -39,7 +40,8 @@ COPY kb ./kb
 COPY pipelines ./pipelines
 COPY checkpoints ./checkpoints
 RUN pip install -c constraints.txt --no-deps . \
-    && pip check
+    && pip check \
+    && python -I -c "from hcrmp_data.sim import native; assert native.kernels() == 'c', 'C kernels not built'"
 
 RUN useradd --create-home --uid 1000 --user-group hcrmp \
     && mkdir -p /results \

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from hcrmp_data.seeding import derive_seed
-from hcrmp_data.sim.bench import WARM_UP_SEED, raw_worker
+from hcrmp_data.sim.bench import WARM_UP_SEED, raw_episodes
 
 SEEDS = [derive_seed(0, "bench", i) for i in range(3)]
 LOG_DIR = "hcrmp-home/logs"
@@ -73,7 +73,8 @@ def main() -> None:
         steps = replay_env(scenario, episodes, n)
     else:
         lengths = [len(episodes[str(s)]) for s in SEEDS[:n]]
-        steps = raw_worker(scenario, "medium", SEEDS[:n], lengths, LOG_DIR)["steps"]
+        warm = len(episodes[str(WARM_UP_SEED)])  # the warm-up first, as replay_env; N=3 - N=1 cancels it
+        steps = raw_episodes(scenario, "medium", [WARM_UP_SEED, *SEEDS[:n]], [warm, *lengths], LOG_DIR)["steps"] - warm
     print("STEPS", steps)
 
 

@@ -60,14 +60,17 @@ def bench_group() -> None:
               help="Episodes per scenario (resets are included in the timing).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--rounds", default=3, show_default=True, type=click.IntRange(min=1),
-              help="Alternating env/raw pairs per scenario; medians are reported.")
+              help="Rounds, each a fresh process pairing every env episode with its raw twin; medians "
+                   "are reported.")
 @json_option
 @click.pass_obj
 def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, rounds: int, as_json: bool) -> None:
     """Env steps/s per scenario next to raw libsumo on the same network and traffic.
 
-    Each measurement runs alone in a fresh process on one core. Raw libsumo uses the same SUMO
-    options and traffic plan and moves the ego by the same calls, with no observation or reward work.
+    Each round runs alone in a fresh process on one core, the env episode and its raw twin back to
+    back. Raw libsumo uses the same SUMO options and traffic plan and moves the ego by the same calls,
+    with no observation or reward work. HCRMP_KERNELS=python times the plain-Python kernels instead of
+    the C ones.
     """
     from hcrmp_data.sim.bench import bench_env
 
@@ -75,7 +78,7 @@ def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, rounds: 
     if as_json:
         emit_json(result)
         return
-    click.echo(f"density {density}, {episodes} episodes, medians of {rounds} alternating rounds")
+    click.echo(f"density {density}, {episodes} episodes, medians of {rounds} rounds, {result['kernels']} kernels")
     click.echo("| scenario | env steps/s | raw libsumo steps/s | ratio (min) | vehicles |")
     click.echo("|---|---|---|---|---|")
     for name, r in result["scenarios"].items():

@@ -1,12 +1,15 @@
 """``hcrmp-data bench env``: env steps/s against raw libsumo on the same network and traffic.
 
 Both sides run the same episodes (same traffic plans, same SUMO options, same episode lengths,
-resets included) in fresh spawned processes, one at a time, so each has one core to itself. Each
-worker first runs one untimed warm-up episode (imports, libsumo's first start, first-call costs).
-Times are the process's CPU time (SUMO runs single-threaded), so other load on a shared machine
-does not count against either side; on an idle core CPU time and wall time agree.
-The env is driven by the scripted driver, whose own time is excluded; the raw baseline moves the
-ego at constant speed with the same ``moveToXY`` + ``setPreviousSpeed`` calls and does nothing else.
+resets included). Each round is one fresh spawned process, one at a time, so it has one core to
+itself; inside it, the env episode and the raw episode of each seed run back to back, so that a shared
+machine's drift, which moves over seconds, falls on both sides of a pair alike. Each side first runs
+one untimed warm-up episode (imports, libsumo's first start, first-call costs). Times are the process's
+CPU time (SUMO runs single-threaded), so other load does not count against either side; on an idle
+core CPU time and wall time agree.
+The env replays the actions the scripted driver chose in an untimed first pass of the same episode, so
+the driver's own time is excluded; the raw baseline moves the ego at constant speed with the same
+``moveToXY`` + ``setPreviousSpeed`` calls and does nothing else.
 """
 
 from __future__ import annotations
@@ -21,60 +24,44 @@ from pathlib import Path
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.sim.scenarios import SCENARIOS
 
+WARM_UP_SEED = 999_999_937
+
 
 def _in_fresh_process(fn, *args):  # noqa: ANN001, ANN202
     with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
         return pool.submit(fn, *args).result()
 
 
-def env_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> dict:
-    """Time env.reset/env.step over the episodes; returns steps, seconds and episode lengths."""
-    from hcrmp_data.seeding import pin_threads
-    from hcrmp_data.sim.registration import make_env
-    from hcrmp_data.sim.scripted import ScriptedDriver
-
-    pin_threads(1)
-    env = make_env(scenario, density, log_dir=log_dir)
-    driver = ScriptedDriver()
-    lengths, vehicles, spent = [], [], 0.0
+def env_episode(env, driver, seed: int) -> dict:  # noqa: ANN001
+    """One episode of ``env`` (reset included) timed as a whole, like the raw side: the scripted
+    ``driver`` first drives it untimed to record its actions, then the same seed is replayed with them
+    (the env is deterministic, so it is the same episode), so neither the driver nor per-step timer
+    calls are counted. Returns steps, CPU seconds, vehicles seen. Closes SUMO afterwards (the env starts
+    it again at its next reset), so that the raw twin can have this process's one libsumo simulation."""
+    actions, vehicles, done = [], [], False
+    obs, _ = env.reset(seed=seed)
+    driver.reset()
+    while not done:
+        actions.append(driver(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        done = terminated or truncated
+        if len(actions) % 50 == 0:
+            vehicles.append(env.unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
     try:
-        _warm_up_env(env, driver)
-        for seed in seeds:
-            t0 = time.process_time()
-            obs, _ = env.reset(seed=seed)
-            spent += time.process_time() - t0
-            driver.reset()
-            n, done = 0, False
-            while not done:
-                action = driver(obs)
-                t0 = time.process_time()
-                obs, _, terminated, truncated, _ = env.step(action)
-                spent += time.process_time() - t0
-                n += 1
-                done = terminated or truncated
-                if n % 50 == 0:
-                    vehicles.append(env.unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
-            lengths.append(n)
+        t0 = time.process_time()
+        env.reset(seed=seed)
+        for action in actions:
+            env.step(action)
+        spent = time.process_time() - t0
     finally:
         env.close()
-    return {"steps": sum(lengths), "seconds": spent, "lengths": lengths,
-            "vehicles": sum(vehicles) / max(len(vehicles), 1)}
+    return {"steps": len(actions), "seconds": spent, "vehicles": vehicles}
 
 
-def _warm_up_env(env, driver) -> None:  # noqa: ANN001
-    obs, _ = env.reset(seed=WARM_UP_SEED)
-    driver.reset()
-    done = False
-    while not done:
-        obs, _, terminated, truncated, _ = env.step(driver(obs))
-        done = terminated or truncated
+def raw_episodes(scenario: str, density: str, seeds: list[int], lengths: list[int], log_dir: str) -> dict:
+    """Raw libsumo: same plans and options, the ego moved at constant speed, no observation or reward.
 
-
-WARM_UP_SEED = 999_999_937
-
-
-def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int], log_dir: str) -> dict:
-    """Raw libsumo: same plans and options, the ego moved at constant speed, no observation or reward."""
+    Times every episode of ``seeds`` (``lengths[k]`` steps each); ``seconds`` is their sum."""
     from hcrmp_data.sim.geometry import road_geometry
     from hcrmp_data.sim.networks import net_path
     from hcrmp_data.sim.scenarios import SPECS, ego_start_pose, make_plan
@@ -85,9 +72,9 @@ def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int]
     geometry = road_geometry(str(net))
     session = SumoSession()
     log = Path(log_dir) / f"sumo-bench-raw-{scenario}.log"
-    spent = 0.0
+    per_episode = []
     try:
-        for k, (seed, n) in enumerate(zip([WARM_UP_SEED, *seeds], [lengths[0], *lengths], strict=True)):
+        for seed, n in zip(seeds, lengths, strict=True):
             t0 = time.process_time()
             plan = make_plan(scenario, density, seed)  # the same traffic: drawing it is part of a reset
             x, y, heading = ego_start_pose(spec, geometry.lane_point)
@@ -103,38 +90,62 @@ def raw_worker(scenario: str, density: str, seeds: list[int], lengths: list[int]
                 session.move_ego(x + 2.25 * c, y + 2.25 * s, heading, v)
                 session.insert_due(t)
                 session.step()
-            if k > 0:  # episode 0 is the untimed warm-up
-                spent += time.process_time() - t0
+            per_episode.append(time.process_time() - t0)
     finally:
         session.close()
-    return {"steps": sum(lengths), "seconds": spent}
+    return {"steps": sum(lengths), "seconds": sum(per_episode), "per_episode": per_episode}
+
+
+def round_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> dict:
+    """One round in one process: warm-ups, then per seed the env episode and its raw twin back to back."""
+    from hcrmp_data.seeding import pin_threads
+    from hcrmp_data.sim import native
+    from hcrmp_data.sim.registration import make_env
+    from hcrmp_data.sim.scripted import ScriptedDriver
+
+    pin_threads(1)
+    env = make_env(scenario, density, log_dir=log_dir)  # one env: the checker wrappers' first calls fall in the warm-up
+    driver = ScriptedDriver()
+    warm = env_episode(env, driver, WARM_UP_SEED)
+    raw_episodes(scenario, density, [WARM_UP_SEED], [warm["steps"]], log_dir)
+    env_s = raw_s = 0.0
+    lengths, vehicles = [], []
+    for seed in seeds:
+        ep = env_episode(env, driver, seed)
+        raw = raw_episodes(scenario, density, [seed], [ep["steps"]], log_dir)
+        env_s += ep["seconds"]
+        raw_s += raw["seconds"]
+        lengths.append(ep["steps"])
+        vehicles += ep["vehicles"]
+    return {"steps": sum(lengths), "env_seconds": env_s, "raw_seconds": raw_s, "lengths": lengths,
+            "vehicles": sum(vehicles) / max(len(vehicles), 1), "kernels": native.kernels()}
 
 
 def bench_env(density: str = "medium", episodes: int = 3, seed: int = 0, log_dir: Path | None = None,
               scenarios: tuple[str, ...] = SCENARIOS, rounds: int = 3) -> dict:
-    """The benchmark's JSON document: medians over ``rounds`` alternating env/raw pairs per scenario.
+    """The benchmark's JSON document: medians over ``rounds`` rounds (fresh processes) per scenario.
 
-    Shared machines drift; alternating A B A B and quoting the median of the pairwise ratios keeps a
-    burst of load on one side from deciding the ratio.
+    Shared machines drift; pairing each env episode with its raw twin in the same process, and quoting
+    the median of the rounds' ratios, keeps a burst of load on one side from deciding the ratio.
     """
     log = str(log_dir or Path("."))
     seeds = [derive_seed(seed, "bench", i) for i in range(episodes)]
     out: dict = {"density": density, "episodes": episodes, "rounds": rounds, "scenarios": {}}
     for scenario in scenarios:
         env_rates, raw_rates, ratios = [], [], []
-        env: dict = {}
+        result: dict = {}
         for _ in range(rounds):
-            env = _in_fresh_process(env_worker, scenario, density, seeds, log)
-            raw = _in_fresh_process(raw_worker, scenario, density, seeds, env["lengths"], log)
-            env_rates.append(env["steps"] / env["seconds"])
-            raw_rates.append(raw["steps"] / raw["seconds"])
+            result = _in_fresh_process(round_worker, scenario, density, seeds, log)
+            env_rates.append(result["steps"] / result["env_seconds"])
+            raw_rates.append(result["steps"] / result["raw_seconds"])
             ratios.append(env_rates[-1] / raw_rates[-1])
+        out["kernels"] = result["kernels"]
         out["scenarios"][scenario] = {
             "env_steps_per_s": round(statistics.median(env_rates), 1),
             "raw_steps_per_s": round(statistics.median(raw_rates), 1),
             "ratio": round(statistics.median(ratios), 3),
             "ratio_min": round(min(ratios), 3),
-            "vehicles": round(env["vehicles"], 1),
-            "steps": env["steps"],
+            "vehicles": round(result["vehicles"], 1),
+            "steps": result["steps"],
         }
     return out

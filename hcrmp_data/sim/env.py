@@ -26,7 +26,8 @@ import numpy as np
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.paths import logs_dir, resolve_home
 from hcrmp_data.sim import kinematics, observation
-from hcrmp_data.sim.geometry import box_overlap, road_geometry, visible_targets
+from hcrmp_data.sim.agents import agents_view
+from hcrmp_data.sim.geometry import road_geometry, visible_targets
 from hcrmp_data.sim.metrics import EpisodeMetrics
 from hcrmp_data.sim.networks import net_path
 from hcrmp_data.sim.rewards import DEFAULT_WEIGHTS, RewardWeights, components
@@ -47,7 +48,6 @@ from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_opti
 OBSERVATION_MODES = ("vector", "vector+bev")
 _PARKED_WINDOW = observation.SENSOR_RANGE + 5.0  # m: parked cars farther along x are never read
 _CANDIDATES_PER_SLOT = 2  # visibility is decided for the 2K nearest agents (K observation slots)
-_CONTACT_RADIUS = 9.5  # m from the eye: farther boxes cannot touch the ego (half-diagonals 2.9 + 5.3 m, eye 0.75 m)
 _ACTION_TOLERANCE = 1e-6
 
 
@@ -298,35 +298,12 @@ class HcrmpDrivingEnv(gym.Env):
         eye_x = ego.x + observation.EYE_FORWARD * math.cos(ego.heading)
         eye_y = ego.y + observation.EYE_FORWARD * math.sin(ego.heading)
         ego_box = (ego.x, ego.y, ego.heading, 0.5 * self.limits.length, 0.5 * self.limits.width)
-        in_range: list[tuple[float, int]] = []
-        hits: list[int] = []
-        hypot, sensor_range = math.hypot, observation.SENSOR_RANGE
-        i = 0
-        for r in rows:
-            d = hypot(r[0] - eye_x, r[1] - eye_y)
-            if d <= sensor_range:
-                in_range.append((d, i))
-                if d < _CONTACT_RADIUS and box_overlap(ego_box, r):
-                    hits.append(i)
-            i += 1
-        in_range.sort()
-        visible_rows: list[int] = []
-        sight_lines: tuple | None = None
-        if in_range:
-            # sight lines for the 2K nearest agents, against every box nearer than the farthest of them;
-            # the observation needs only the K nearest visible ones: the rest waits until asked for
-            candidates = in_range[: _CANDIDATES_PER_SLOT * self.max_agents]
-            reach = candidates[-1][0]
-            occluders = [i for _, i in candidates]
-            occluders += [i for d, i in in_range[len(candidates):] if d - rows[i][3] <= reach]
-            boxes = [rows[i] for i in occluders]
-            seen = visible_targets((eye_x, eye_y), boxes, len(candidates), enough=self.max_agents)
-            visible_rows = [i for (_, i), v in zip(candidates, seen, strict=False) if v]
-            if len(seen) < len(candidates):
-                sight_lines = ((eye_x, eye_y), boxes, occluders[: len(candidates)], len(seen))
-        slots = [rows[i] for i in visible_rows[: self.max_agents]]
-        feats, lead = observation.agent_features(ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading,
-                                                 lane_pos.offset, slots)
+        # sight lines for the 2K nearest agents, against every box nearer than the farthest of them;
+        # the observation needs only the K nearest visible ones: the rest waits until asked for
+        hits, candidates, occluders, n_seen, visible_rows, feats, lead = agents_view(
+            rows, (eye_x, eye_y), ego_box, (ego.x, ego.y, ego.heading, ego.speed, lane_pos.heading, lane_pos.offset),
+            _CANDIDATES_PER_SLOT * self.max_agents, self.max_agents)
+        sight_lines = ((eye_x, eye_y), occluders, candidates, n_seen) if n_seen < len(candidates) else None
         risk = 0.0 if lead is None else _risk(*lead, self.limits.length)
         heading_error = wrap_angle(ego.heading - lane_pos.heading)
         w = lane_pos.width
@@ -410,7 +387,8 @@ class _Frame(dict):
         elif key == "visible_rows":  # every visible candidate: the nearest ones, then those not yet decided
             value = self["nearest_visible"]
             if self["sight_lines"] is not None:
-                eye, boxes, targets, start = self["sight_lines"]
+                eye, occluders, targets, start = self["sight_lines"]
+                boxes = [self["rows"][i] for i in occluders]
                 rest = visible_targets(eye, boxes, len(targets), start=start)
                 value = value + [i for i, v in zip(targets[start:], rest, strict=True) if v]
         elif key == "bev":

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hcrmp_data.errors import SimulationError
+from hcrmp_data.sim import native
 
 NO_LANE_END = 200.0  # distance reported when the current lane continues (m); also the cap
 
@@ -102,12 +103,30 @@ _SHRINK = 0.05  # m: visible_mask shrinks occluders so that a grazing sight line
 _SLACK = 1e-6  # m (m^2 for the third axis): margins nearer zero than this go to visible_mask itself
 _GROW = 1e-6  # relative and absolute growth of the bounding circles and angles used to cull occluders
 _GROW_ANGLE = 1e-9  # rad added to each side of a box's angular extent seen from the eye
+SIGHT_MARGINS = (_SLACK, _SHRINK, _GROW)  # what the C sight-line kernel is handed (slack, shrink, grow)
 
 
 def visible_targets(eye: tuple[float, float], boxes: Sequence[Sequence[float]], n_targets: int, *,
                     start: int = 0, enough: int | None = None) -> list[bool]:
-    """``visible_mask(eye, boxes[:n_targets], boxes, targets_lead_occluders=True)[start:]``, bit for bit,
-    in plain Python. With ``enough`` the list may stop early: at the target that makes ``enough`` visible.
+    """``visible_mask(eye, boxes[:n_targets], boxes, targets_lead_occluders=True)[start:]``, bit for bit.
+    With ``enough`` the list may stop early: at the target that makes ``enough`` visible.
+
+    The C kernel (``_native.c``) answers when the package was built with it, else the plain-Python one
+    (``visible_targets_py``); both leave margins within ``_SLACK`` to ``visible_mask``, so the answer is
+    the same whichever runs.
+    """
+    kernels = native.c
+    if kernels is None:
+        return visible_targets_py(eye, boxes, n_targets, start=start, enough=enough)
+    seen = kernels.visible_targets(eye[0], eye[1], boxes, n_targets, start, enough or 0, *SIGHT_MARGINS)
+    if seen is None:  # too close to call: the numpy kernel decides
+        return _visible_mask_rows(eye, boxes, n_targets)[start:]
+    return seen
+
+
+def visible_targets_py(eye: tuple[float, float], boxes: Sequence[Sequence[float]], n_targets: int, *,
+                       start: int = 0, enough: int | None = None) -> list[bool]:
+    """``visible_targets`` in plain Python, for installs without a C compiler (and the C kernel's tests).
 
     ``boxes`` are rows whose first five values are a box (more values are ignored). The same
     separating-axis test as ``visible_mask``, with shortcuts that cannot change its answer: a target is
@@ -353,26 +372,18 @@ class RoadGeometry:
             (float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(n2), float(h * h), bool(e))
             for a, b, n2, h, e in zip(self._p0, self._d, self._len2, self._half_width, self._external, strict=True)
         ]
+        self._segment_array = np.array(self._segments, dtype=np.float64)  # the same rows, for the C kernel
 
     def locate(self, x: float, y: float) -> tuple[LanePosition, bool]:
         """The nearest non-internal lane to (x, y), and whether the point is on any lane's surface.
 
-        Plain Python over the few dozen segments of our networks: faster than numpy's per-call overhead.
+        The segment search runs in C when built (``native``), else ``nearest_segment_py``: the same answer.
         """
-        best_k, best_d2, best_t = -1, math.inf, 0.0
-        on_road = False
-        for k, (x0, y0, dx, dy, len2, hw2, external) in enumerate(self._segments):
-            rx = x - x0
-            ry = y - y0
-            t = (rx * dx + ry * dy) / len2
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            cx = rx - t * dx
-            cy = ry - t * dy
-            d2 = cx * cx + cy * cy
-            if d2 <= hw2:
-                on_road = True
-            if external and d2 < best_d2:
-                best_k, best_d2, best_t = k, d2, t
+        kernels = native.c
+        if kernels is None:
+            best_k, best_d2, best_t, on_road = self.nearest_segment_py(x, y)
+        else:
+            best_k, best_d2, best_t, on_road = kernels.nearest_segment(self._segment_array, x, y)
         x0, y0, dx, dy, len2, _, _ = self._segments[best_k]
         lane = self.lanes[self._lane_of[best_k]]
         seg_len = math.sqrt(len2)
@@ -394,6 +405,25 @@ class RoadGeometry:
             ),
             on_road,
         )
+
+    def nearest_segment_py(self, x: float, y: float) -> tuple[int, float, float, bool]:
+        """(index, squared distance, projection 0..1) of the nearest non-internal segment, and whether any
+        segment's surface holds the point. Plain Python over the few dozen segments of our networks."""
+        best_k, best_d2, best_t = -1, math.inf, 0.0
+        on_road = False
+        for k, (x0, y0, dx, dy, len2, hw2, external) in enumerate(self._segments):
+            rx = x - x0
+            ry = y - y0
+            t = (rx * dx + ry * dy) / len2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            cx = rx - t * dx
+            cy = ry - t * dy
+            d2 = cx * cx + cy * cy
+            if d2 <= hw2:
+                on_road = True
+            if external and d2 < best_d2:
+                best_k, best_d2, best_t = k, d2, t
+        return best_k, best_d2, best_t, on_road
 
     def on_road_points(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Vectorised on-road test of many points (for the bird's-eye raster)."""

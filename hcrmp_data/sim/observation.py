@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from hcrmp_data.sim import native
 from hcrmp_data.sim.scenarios import LANE_WIDTH
 
 SENSOR_RANGE = 75.0  # m from the driver's eye
@@ -75,7 +76,8 @@ def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: fl
     and (dx, dvx, length) of the first row ahead in the ego lane or a pedestrian within 2.5 m of the
     ego's line (the agent the ego closes on, for the risk term), or None.
 
-    Plain Python over at most K rows: cheaper than numpy's per-call overhead at this size.
+    Plain Python over at most K rows: cheaper than numpy's per-call overhead at this size. The env's C
+    kernel (``_native.c``, ``features``) computes the same floats, bit for bit.
     """
     c, s = math.cos(ego_heading), math.sin(ego_heading)
     lc, ls = math.cos(lane_heading), math.sin(lane_heading)
@@ -104,7 +106,21 @@ def agent_features(ego_x: float, ego_y: float, ego_heading: float, ego_speed: fl
 
 def vector(ego_part: tuple[float, ...], road_part: tuple[float, ...], nav_part: tuple[float, float],
            agents_flat: list[float], max_agents: int) -> np.ndarray:
-    """Assemble the normalised float32 vector, clipped to [-5, 5], from its parts (agents nearest first)."""
+    """Assemble the normalised float32 vector, clipped to [-5, 5], from its parts (agents nearest first).
+
+    The C kernel when built (``native``), else ``vector_py``: the same float32 values, bit for bit.
+    """
+    kernels = native.c
+    if kernels is None:
+        return vector_py(ego_part, road_part, nav_part, agents_flat, max_agents)
+    out = np.empty(_N_HEAD + 9 * max_agents, dtype=np.float32)
+    return kernels.fill_vector(out, _SCALES[max_agents], ego_part + road_part + nav_part, _HEAD_DIVISORS,
+                               agents_flat, OBS_CLIP)
+
+
+def vector_py(ego_part: tuple[float, ...], road_part: tuple[float, ...], nav_part: tuple[float, float],
+              agents_flat: list[float], max_agents: int) -> np.ndarray:
+    """``vector`` in plain Python and numpy (the reference of the C kernel)."""
     values = [
         ego_part[0] / 30.0, ego_part[1] / 4.0, ego_part[2], ego_part[3] / 0.5, ego_part[4] / 0.5,
         ego_part[5] / 30.0,
@@ -121,6 +137,8 @@ def vector(ego_part: tuple[float, ...], road_part: tuple[float, ...], nav_part: 
 
 
 _N_HEAD = len(EGO_FIELDS) + len(ROAD_FIELDS) + len(NAV_FIELDS)
+# what vector_py divides each head value by (1.0 where it does not divide: x / 1.0 is x, bit for bit)
+_HEAD_DIVISORS = (30.0, 4.0, 1.0, 0.5, 0.5, 30.0, LANE_WIDTH / 2, 10.0, 10.0, 3.0, 3.0, 200.0, 500.0, 1.0)
 MAX_AGENT_SLOTS = 64
 _AGENT_INV_SCALE = np.tile(1.0 / AGENT_SCALE, MAX_AGENT_SLOTS).astype(np.float32)
 _SCALES = {k: np.concatenate([np.ones(_N_HEAD, dtype=np.float32), _AGENT_INV_SCALE[: 9 * k]])

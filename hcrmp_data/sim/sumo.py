@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from hcrmp_data.errors import SimulationError
+from hcrmp_data.sim import native
 from hcrmp_data.sim.networks import NETWORK_DIR
 from hcrmp_data.sim.observation import KIND_STATIC, KIND_VEHICLE
 from hcrmp_data.sim.scenarios import VEHICLE_SIZE, TrafficPlan, VehiclePlan
@@ -36,6 +37,7 @@ PED_PROXY = "ped.proxy"
 OBSTACLE = "obstacle"
 HELPERS = (SHADOW, PED_PROXY)
 DEPOT_POS = {SHADOW: 10.0, PED_PROXY: 30.0, OBSTACLE: 50.0}
+DEFAULT_SIZE = (4.5, 1.8)  # m: length, width of a vehicle not inserted by us (none is, in practice)
 CONTEXT_RANGE = 85.0  # m around the ego front: covers the 75 m sensor range from the eye plus box lengths
 
 _active_session: SumoSession | None = None
@@ -287,10 +289,21 @@ class SumoSession:
         """Ids and rows (cx, cy, heading, half_length, half_width, vx, vy, kind) of every SUMO vehicle
         within CONTEXT_RANGE of the ego, except the ego and its helpers; kind 2 for the stopped obstacle.
 
-        Plain Python over the subscription results: one pass, no per-vehicle numpy calls.
+        The C kernel when built (``native``), else ``agent_rows_py``: the same rows, bit for bit.
         """
         ls = _libsumo()
         results = ls.vehicle.getContextSubscriptionResults(EGO)
+        kernels = native.c
+        if kernels is None:
+            return self.agent_rows_py(results)
+        const = ls.constants
+        return kernels.agent_rows(results, EGO, self._special_ids, self._sizes, DEFAULT_SIZE, const.VAR_POSITION,
+                                  const.VAR_ANGLE, const.VAR_SPEED, OBSTACLE, KIND_STATIC, KIND_VEHICLE)
+
+    def agent_rows_py(self, results: dict[str, dict[int, Any]]) -> tuple[list[str], list[tuple[float, ...]]]:
+        """``agent_rows`` in plain Python over the subscription results (the reference of the C kernel):
+        one pass, no per-vehicle numpy calls."""
+        ls = _libsumo()
         pos_key = ls.constants.VAR_POSITION
         ang_key = ls.constants.VAR_ANGLE
         spd_key = ls.constants.VAR_SPEED
@@ -302,7 +315,7 @@ class SumoSession:
         for vid, values in results.items():
             if vid == EGO or vid in special:
                 continue
-            length, width = sizes.get(vid, (4.5, 1.8))
+            length, width = sizes.get(vid, DEFAULT_SIZE)
             fx, fy = values[pos_key]
             heading = radians(90.0 - values[ang_key])
             c, s = cos(heading), sin(heading)

@@ -38,3 +38,4 @@ def test_bench_env_json_shape(tmp_path) -> None:  # noqa: ANN001
     row = out["scenarios"]["merging"]
     assert set(row) >= {"env_steps_per_s", "raw_steps_per_s", "ratio", "vehicles"}
     assert row["env_steps_per_s"] > 0 and row["raw_steps_per_s"] > 0
+    assert out["kernels"] == "c"  # the C kernels are built here (tests/sim/test_native_kernels.py)

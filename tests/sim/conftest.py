@@ -24,3 +24,15 @@ def make(tmp_path) -> Iterator:  # noqa: ANN001
     yield factory
     for env in envs:
         env.close()
+
+
+@pytest.fixture(params=["c", "python"])
+def kernels(request, monkeypatch) -> str:  # noqa: ANN001
+    """Run a test with the C kernels (``_native.c``) and again with the plain-Python ones."""
+    from hcrmp_data.sim import native
+
+    if request.param == "python":
+        monkeypatch.setattr(native, "c", None)
+    elif native.c is None:
+        pytest.fail("the C kernels are not built: reinstall the package with a C compiler (make test does)")
+    return request.param

@@ -1,4 +1,5 @@
-"""The plain-Python sight-line kernel against numpy's ``visible_mask`` (bit for bit) and a textbook reference."""
+"""The sight-line kernels (C and plain Python) against numpy's ``visible_mask`` (bit for bit) and a textbook
+reference. Every test runs with each kernel (the ``kernels`` fixture)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import pytest
 
 from hcrmp_data.sim import geometry
 from hcrmp_data.sim.geometry import visible_mask, visible_targets
+
+pytestmark = pytest.mark.usefixtures("kernels")
 
 
 def _kernel(eye: tuple[float, float], boxes: np.ndarray, n: int) -> list[bool]:

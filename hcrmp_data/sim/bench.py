@@ -8,8 +8,9 @@ one untimed warm-up episode (imports, libsumo's first start, first-call costs). 
 CPU time (SUMO runs single-threaded), so other load does not count against either side; on an idle
 core CPU time and wall time agree.
 The env replays the actions the scripted driver chose in an untimed first pass of the same episode, so
-the driver's own time is excluded; the raw baseline moves the ego at constant speed with the same
-``moveToXY`` + ``setPreviousSpeed`` calls and does nothing else.
+the driver's own time is excluded; the raw baseline moves the ego along the poses that pass recorded,
+with the same ``moveToXY`` + ``setPreviousSpeed`` calls, so SUMO's traffic meets the same ego, and does
+nothing else (no observation, reward or lane shadow).
 """
 
 from __future__ import annotations
@@ -34,19 +35,24 @@ def _in_fresh_process(fn, *args):  # noqa: ANN001, ANN202
 
 def env_episode(env, driver, seed: int) -> dict:  # noqa: ANN001
     """One episode of ``env`` (reset included) timed as a whole, like the raw side: the scripted
-    ``driver`` first drives it untimed to record its actions, then the same seed is replayed with them
-    (the env is deterministic, so it is the same episode), so neither the driver nor per-step timer
-    calls are counted. Returns steps, CPU seconds, vehicles seen. Closes SUMO afterwards (the env starts
-    it again at its next reset), so that the raw twin can have this process's one libsumo simulation."""
-    actions, vehicles, done = [], [], False
+    ``driver`` first drives it untimed to record its actions and the ego poses the env hands SUMO,
+    then the same seed is replayed with those actions (the env is deterministic, so it is the same
+    episode), so neither the driver nor per-step timer calls are counted. Returns steps, CPU seconds,
+    the poses (``trajectory``: the front pose and speed of each step, None where the ego left the road
+    and was not moved) and vehicles seen. Closes SUMO afterwards (the env starts it again at its next
+    reset), so that the raw twin can have this process's one libsumo simulation."""
+    actions, trajectory, vehicles, done = [], [], [], False
+    unwrapped = env.unwrapped
     obs, _ = env.reset(seed=seed)
     driver.reset()
     while not done:
         actions.append(driver(obs))
-        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        obs, _, terminated, truncated, info = env.step(actions[-1])
         done = terminated or truncated
+        ego = unwrapped.ego
+        trajectory.append(None if info["outcome"] == "off_road" else (*unwrapped._front(ego), ego.speed))
         if len(actions) % 50 == 0:
-            vehicles.append(env.unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
+            vehicles.append(unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
     try:
         t0 = time.process_time()
         env.reset(seed=seed)
@@ -55,13 +61,16 @@ def env_episode(env, driver, seed: int) -> dict:  # noqa: ANN001
         spent = time.process_time() - t0
     finally:
         env.close()
-    return {"steps": len(actions), "seconds": spent, "vehicles": vehicles}
+    return {"steps": len(actions), "seconds": spent, "trajectory": trajectory, "vehicles": vehicles}
 
 
-def raw_episodes(scenario: str, density: str, seeds: list[int], lengths: list[int], log_dir: str) -> dict:
-    """Raw libsumo: same plans and options, the ego moved at constant speed, no observation or reward.
+def raw_episodes(scenario: str, density: str, seeds: list[int], trajectories: list[list], log_dir: str) -> dict:
+    """Raw libsumo: same plans and options, the ego moved along the env episode's own trajectory by the
+    same ``moveToXY`` + ``setPreviousSpeed`` calls (so SUMO's traffic meets the same ego), and nothing
+    else: no observation, no reward, no lane shadow.
 
-    Times every episode of ``seeds`` (``lengths[k]`` steps each); ``seconds`` is their sum."""
+    Times every episode of ``seeds`` (``trajectories[k]``: one front pose and speed per step, None for a
+    step without a move, as ``env_episode`` records); ``seconds`` is their sum."""
     from hcrmp_data.sim.geometry import road_geometry
     from hcrmp_data.sim.networks import net_path
     from hcrmp_data.sim.scenarios import SPECS, ego_start_pose, make_plan
@@ -74,26 +83,25 @@ def raw_episodes(scenario: str, density: str, seeds: list[int], lengths: list[in
     log = Path(log_dir) / f"sumo-bench-raw-{scenario}.log"
     per_episode = []
     try:
-        for seed, n in zip(seeds, lengths, strict=True):
+        for seed, trajectory in zip(seeds, trajectories, strict=True):
             t0 = time.process_time()
             plan = make_plan(scenario, density, seed)  # the same traffic: drawing it is part of a reset
             x, y, heading = ego_start_pose(spec, geometry.lane_point)
-            c, s = math.cos(heading), math.sin(heading)
-            v = spec.ego_speed
+            half = 2.25  # the env's front-bumper offset of the default vehicle
             session.start(sumo_options(net, routes_file(scenario), plan.sumo_seed), log)
-            session.populate(plan, spec.ego_route, (x + 2.25 * c, y + 2.25 * s, heading), v)
+            session.populate(plan, spec.ego_route, (x + half * math.cos(heading), y + half * math.sin(heading),
+                                                    heading), spec.ego_speed)
             t = 0.0
-            for _ in range(n):
-                x += v * c * STEP_LENGTH
-                y += v * s * STEP_LENGTH
+            for pose in trajectory:
                 t += STEP_LENGTH
-                session.move_ego(x + 2.25 * c, y + 2.25 * s, heading, v)
+                if pose is not None:
+                    session.move_ego(*pose)
                 session.insert_due(t)
                 session.step()
             per_episode.append(time.process_time() - t0)
     finally:
         session.close()
-    return {"steps": sum(lengths), "seconds": sum(per_episode), "per_episode": per_episode}
+    return {"steps": sum(len(tr) for tr in trajectories), "seconds": sum(per_episode), "per_episode": per_episode}
 
 
 def round_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> dict:
@@ -107,12 +115,12 @@ def round_worker(scenario: str, density: str, seeds: list[int], log_dir: str) ->
     env = make_env(scenario, density, log_dir=log_dir)  # one env: the checker wrappers' first calls fall in the warm-up
     driver = ScriptedDriver()
     warm = env_episode(env, driver, WARM_UP_SEED)
-    raw_episodes(scenario, density, [WARM_UP_SEED], [warm["steps"]], log_dir)
+    raw_episodes(scenario, density, [WARM_UP_SEED], [warm["trajectory"]], log_dir)
     env_s = raw_s = 0.0
     lengths, vehicles = [], []
     for seed in seeds:
         ep = env_episode(env, driver, seed)
-        raw = raw_episodes(scenario, density, [seed], [ep["steps"]], log_dir)
+        raw = raw_episodes(scenario, density, [seed], [ep["trajectory"]], log_dir)
         env_s += ep["seconds"]
         raw_s += raw["seconds"]
         lengths.append(ep["steps"])

@@ -5,12 +5,12 @@
  * -ffp-contract=off (no fused multiply-add): every result is rounded exactly as the Python expression
  * rounds it, operation by operation, with the same libm cos/sin that Python's math module calls.
  *
- * visible_targets (geometry.visible_targets_py): sight lines. The env asks, every step, which of the ~2K nearest boxes the driver's eye can see past the other
- * nearby boxes. The answer is defined by geometry.visible_mask (numpy); this kernel gives the same
- * answer by the same separating-axis margins as the plain-Python kernel (geometry._sees_target), each
- * compared against +-slack. Where a margin lies within the slack, two roundings of the same geometry
- * could disagree, so the kernel returns None and the caller asks visible_mask itself: the answer is
- * always visible_mask's, whichever kernel ran.
+ * Sight lines (geometry.visible_targets_py, and inside agents_view): which of the ~2K nearest boxes the
+ * driver's eye sees past the other nearby boxes. The answer is defined by geometry.visible_mask (numpy);
+ * these kernels reach it by the plain-Python kernel's separating-axis margins (geometry._sees_target),
+ * each compared against +-slack. Where a margin lies within the slack, two roundings of the same
+ * geometry could disagree, so the kernel returns None and the caller asks visible_mask itself: the
+ * answer is always visible_mask's, whichever kernel ran.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -125,7 +125,8 @@ static int read_box(PyObject *row, double ex, double ey, double shrink, double g
     if (seq == NULL) return -1;
     if (PySequence_Fast_GET_SIZE(seq) < 5) {
         Py_DECREF(seq);
-        PyErr_SetString(PyExc_ValueError, "each box needs at least 5 values (cx, cy, heading, half_length, half_width)");
+        PyErr_SetString(PyExc_ValueError,
+                        "each box needs at least 5 values (cx, cy, heading, half_length, half_width)");
         return -1;
     }
     PyObject **items = PySequence_Fast_ITEMS(seq);
@@ -227,7 +228,8 @@ static PyObject *agent_rows(PyObject *Py_UNUSED(module), PyObject *args) {
         PyObject *ang = xy ? PyDict_GetItemWithError(values, ang_key) : NULL;
         PyObject *spd = ang ? PyDict_GetItemWithError(values, spd_key) : NULL;
         if (spd == NULL) {
-            if (!PyErr_Occurred()) PyErr_SetString(PyExc_KeyError, "subscription result lacks position, angle or speed");
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_KeyError, "subscription result lacks position, angle or speed");
             goto fail;
         }
         double fx, fy;
@@ -253,7 +255,7 @@ fail:
     return NULL;
 }
 
-/* The ego's frame for agent features (observation.agent_features_py's first lines). */
+/* The ego's frame for agent features (observation.agent_features' first lines). */
 typedef struct {
     double x, y, c, s, lc, ls, evx, evy, lane_offset, lane_width, kind_ped, kind_static;
 } EgoFrame;
@@ -267,15 +269,16 @@ static EgoFrame ego_frame(double x, double y, double heading, double speed, doub
     return e;
 }
 
-/* The 9 features of one agent row, as agent_features_py computes them; -1 with an exception set when the
- * lateral offset is not finite (round() refuses it). */
+/* The 9 features of one agent row, as observation.agent_features computes them; -1 with an exception
+ * set when the lateral offset is not finite (round() refuses it). */
 static int features(const EgoFrame *e, double cx, double cy, double hl, double vx, double vy, double kind,
                     double *f) {
     double rx = cx - e->x, ry = cy - e->y, rvx = vx - e->evx, rvy = vy - e->evy;
     double dx = rx * e->c + ry * e->s, dy = ry * e->c - rx * e->s, dvx = rvx * e->c + rvy * e->s;
     double lateral = (ry * e->lc - rx * e->ls + e->lane_offset) / e->lane_width;
     if (!isfinite(lateral)) {
-        PyErr_SetString(isnan(lateral) ? PyExc_ValueError : PyExc_OverflowError, "an agent's lateral offset is not finite");
+        PyErr_SetString(isnan(lateral) ? PyExc_ValueError : PyExc_OverflowError,
+                        "an agent's lateral offset is not finite");
         return -1;
     }
     double lanes = nearbyint(lateral) + 0.0;  /* round half to even, as round(); + 0.0: no -0.0 */
@@ -297,7 +300,7 @@ static int features(const EgoFrame *e, double cx, double cy, double hl, double v
  * within 2.5 m of the ego's line. */
 static int closes_on(const double *f) { return f[1] > 0 && (f[5] == 0.0 || (f[7] == 1.0 && fabs(f[2]) < 2.5)); }
 
-/* env.agents_view_py in one call: the part of env._observe that walks every agent row. Distances from
+/* agents.agents_view_py in one call: the part of env._observe that walks every agent row. Distances from
  * the eye come from Python's own math.hypot (handed in), so each is the float Python computes; the rows
  * within sensor range are sorted by (distance, row), as Python sorts (distance, row) tuples. */
 typedef struct {

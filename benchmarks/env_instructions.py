@@ -78,7 +78,7 @@ def main() -> None:
     else:
         seeds = [WARM_UP_SEED, *SEEDS[:n]]  # the warm-up first, as replay_env; N=3 - N=1 cancels it
         trajectories = [episodes[str(s)]["trajectory"] for s in seeds]
-        steps = raw_episodes(scenario, "medium", seeds, trajectories, LOG_DIR)["steps"] - len(trajectories[0])
+        steps = raw_episodes(scenario, "medium", seeds, trajectories, LOG_DIR)["steps"] - len(trajectories[0]["poses"])
     print("STEPS", steps)
 
 

@@ -356,6 +356,10 @@ static PyObject *agents_view(PyObject *Py_UNUSED(module), PyObject *args) {
                           &lane_heading, &lane_offset, &n_candidates, &max_agents, &hypot, &sensor_range,
                           &contact_radius, &slack, &shrink, &grow, &lane_width, &kind_ped, &kind_static))
         return NULL;
+    if (max_agents < 1) {
+        PyErr_SetString(PyExc_ValueError, "max_agents must be at least 1");
+        return NULL;
+    }
     PyObject *seq = PySequence_Fast(rows, "rows must be a sequence of agent rows");
     if (seq == NULL) return NULL;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(seq), m = 0, nn = n ? n : 1;
@@ -400,23 +404,20 @@ static PyObject *agents_view(PyObject *Py_UNUSED(module), PyObject *args) {
         make_box(r->cx, r->cy, r->h, r->hl, r->hw, ex, ey, shrink, grow, &boxes[no]);
         order[no++] = i;
     }
+    EgoFrame frame = ego_frame(ego_x, ego_y, ego_heading, ego_speed, lane_heading, lane_offset, lane_width, kind_ped,
+                               kind_static);
     Py_ssize_t n_seen = 0, found = 0;
-    for (Py_ssize_t t = 0; t < nc && (max_agents <= 0 || found < max_agents); t++) {  /* sight lines */
+    for (Py_ssize_t t = 0; t < nc && found < max_agents; t++) {  /* sight lines, up to K visible */
         int seen = sees(boxes, no, t, occ, slack);
         if (seen < 0) {  /* too close to call: the caller asks visible_mask */
             result = Py_NewRef(Py_None);
             goto done;
         }
         n_seen = t + 1;
-        if (seen) {
-            found++;
-            if (append_index(visible, order[t]) < 0) goto done;
-        }
-    }
-    EgoFrame frame = ego_frame(ego_x, ego_y, ego_heading, ego_speed, lane_heading, lane_offset, lane_width, kind_ped,
-                               kind_static);
-    for (Py_ssize_t k = 0; k < PyList_GET_SIZE(visible) && k < max_agents; k++) {  /* the K nearest visible */
-        const Row *r = &parsed[PyLong_AsSsize_t(PyList_GET_ITEM(visible, k))];
+        if (!seen) continue;
+        found++;  /* one of the K nearest visible: its features */
+        if (append_index(visible, order[t]) < 0) goto done;
+        const Row *r = &parsed[order[t]];
         double f[9];
         if (features(&frame, r->cx, r->cy, r->hl, r->vx, r->vy, r->kind, f) < 0) goto done;
         for (int j = 0; j < 9; j++) {

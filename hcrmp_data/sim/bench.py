@@ -15,7 +15,6 @@ nothing else (no observation, reward or lane shadow).
 
 from __future__ import annotations
 
-import math
 import multiprocessing as mp
 import statistics
 import time
@@ -34,23 +33,28 @@ def _in_fresh_process(fn, *args):  # noqa: ANN001, ANN202
 
 
 def env_episode(env, driver, seed: int) -> dict:  # noqa: ANN001
-    """One episode of ``env`` (reset included) timed as a whole, like the raw side: the scripted
-    ``driver`` first drives it untimed to record its actions and the ego poses the env hands SUMO,
-    then the same seed is replayed with those actions (the env is deterministic, so it is the same
-    episode), so neither the driver nor per-step timer calls are counted. Returns steps, CPU seconds,
-    the poses (``trajectory``: the front pose and speed of each step, None where the ego left the road
-    and was not moved) and vehicles seen. Closes SUMO afterwards (the env starts it again at its next
-    reset), so that the raw twin can have this process's one libsumo simulation."""
-    actions, trajectory, vehicles, done = [], [], [], False
+    """One episode of ``env`` (reset included) timed as a whole, like the raw side.
+
+    The scripted ``driver`` first drives it untimed, recording its actions and the ego poses the env
+    hands SUMO; then the same seed is replayed with those actions (the env is deterministic, so it is the
+    same episode), so neither the driver nor per-step timer calls are counted. Returns steps, CPU
+    seconds, the ``trajectory`` (``start``: the front pose and speed the ego is inserted with; ``poses``:
+    those of each step, None where the ego was off the road and the env did not move it) and vehicles
+    seen. Closes SUMO afterwards (the env starts it again at its next reset), so that the raw twin can
+    have this process's one libsumo simulation.
+    """
+    actions, poses, vehicles, done = [], [], [], False
     unwrapped = env.unwrapped
     obs, _ = env.reset(seed=seed)
+    start = (*unwrapped._front(unwrapped.ego), unwrapped.ego.speed)
     driver.reset()
     while not done:
         actions.append(driver(obs))
-        obs, _, terminated, truncated, info = env.step(actions[-1])
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
         done = terminated or truncated
         ego = unwrapped.ego
-        trajectory.append(None if info["outcome"] == "off_road" else (*unwrapped._front(ego), ego.speed))
+        _, on_road = unwrapped._geometry.locate(ego.x, ego.y)  # the env moves the ego only when on the road
+        poses.append((*unwrapped._front(ego), ego.speed) if on_road else None)
         if len(actions) % 50 == 0:
             vehicles.append(unwrapped._session.vehicle_count() - 3)  # minus ego and helpers
     try:
@@ -61,24 +65,24 @@ def env_episode(env, driver, seed: int) -> dict:  # noqa: ANN001
         spent = time.process_time() - t0
     finally:
         env.close()
-    return {"steps": len(actions), "seconds": spent, "trajectory": trajectory, "vehicles": vehicles}
+    return {"steps": len(actions), "seconds": spent, "trajectory": {"start": start, "poses": poses},
+            "vehicles": vehicles}
 
 
-def raw_episodes(scenario: str, density: str, seeds: list[int], trajectories: list[list], log_dir: str) -> dict:
+def raw_episodes(scenario: str, density: str, seeds: list[int], trajectories: list[dict], log_dir: str) -> dict:
     """Raw libsumo: same plans and options, the ego moved along the env episode's own trajectory by the
     same ``moveToXY`` + ``setPreviousSpeed`` calls (so SUMO's traffic meets the same ego), and nothing
     else: no observation, no reward, no lane shadow.
 
-    Times every episode of ``seeds`` (``trajectories[k]``: one front pose and speed per step, None for a
-    step without a move, as ``env_episode`` records); ``seconds`` is their sum."""
-    from hcrmp_data.sim.geometry import road_geometry
+    Times every episode of ``seeds`` (``trajectories[k]`` as ``env_episode`` records it: the ego's
+    inserted pose, then one front pose and speed per step, None for a step without a move); ``seconds``
+    is their sum."""
     from hcrmp_data.sim.networks import net_path
-    from hcrmp_data.sim.scenarios import SPECS, ego_start_pose, make_plan
+    from hcrmp_data.sim.scenarios import SPECS, make_plan
     from hcrmp_data.sim.sumo import STEP_LENGTH, SumoSession, routes_file, sumo_options
 
     spec = SPECS[scenario]
     net = net_path(scenario)
-    geometry = road_geometry(str(net))
     session = SumoSession()
     log = Path(log_dir) / f"sumo-bench-raw-{scenario}.log"
     per_episode = []
@@ -86,13 +90,11 @@ def raw_episodes(scenario: str, density: str, seeds: list[int], trajectories: li
         for seed, trajectory in zip(seeds, trajectories, strict=True):
             t0 = time.process_time()
             plan = make_plan(scenario, density, seed)  # the same traffic: drawing it is part of a reset
-            x, y, heading = ego_start_pose(spec, geometry.lane_point)
-            half = 2.25  # the env's front-bumper offset of the default vehicle
+            *front, speed = trajectory["start"]
             session.start(sumo_options(net, routes_file(scenario), plan.sumo_seed), log)
-            session.populate(plan, spec.ego_route, (x + half * math.cos(heading), y + half * math.sin(heading),
-                                                    heading), spec.ego_speed)
+            session.populate(plan, spec.ego_route, tuple(front), speed)
             t = 0.0
-            for pose in trajectory:
+            for pose in trajectory["poses"]:
                 t += STEP_LENGTH
                 if pose is not None:
                     session.move_ego(*pose)
@@ -101,7 +103,8 @@ def raw_episodes(scenario: str, density: str, seeds: list[int], trajectories: li
             per_episode.append(time.process_time() - t0)
     finally:
         session.close()
-    return {"steps": sum(len(tr) for tr in trajectories), "seconds": sum(per_episode), "per_episode": per_episode}
+    return {"steps": sum(len(tr["poses"]) for tr in trajectories), "seconds": sum(per_episode),
+            "per_episode": per_episode}
 
 
 def round_worker(scenario: str, density: str, seeds: list[int], log_dir: str) -> dict:

@@ -17,6 +17,7 @@ collisions, so even a driver that does not brake in time is never a silent drive
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
 import os
@@ -81,6 +82,13 @@ def _libsumo() -> Any:
 
 
 _import_banner: list[str] = []
+
+
+@functools.cache
+def _subscribed() -> tuple[int, int, int]:
+    """The variables the ego's context subscription reports per vehicle: position, angle, speed."""
+    const = _libsumo().constants
+    return const.VAR_POSITION, const.VAR_ANGLE, const.VAR_SPEED
 
 
 class _StderrToLog:
@@ -213,8 +221,7 @@ class SumoSession:
         v.setSpeedMode(EGO, 0)
         v.setLaneChangeMode(EGO, 0)
         self.move_ego(*ego_front, ego_speed)
-        v.subscribeContext(EGO, ls.constants.CMD_GET_VEHICLE_VARIABLE, CONTEXT_RANGE,
-                           [ls.constants.VAR_POSITION, ls.constants.VAR_ANGLE, ls.constants.VAR_SPEED])
+        v.subscribeContext(EGO, ls.constants.CMD_GET_VEHICLE_VARIABLE, CONTEXT_RANGE, list(_subscribed()))
         ls.simulationStep()
 
     def _add(self, p: VehiclePlan) -> None:
@@ -296,17 +303,13 @@ class SumoSession:
         kernels = native.c
         if kernels is None:
             return self.agent_rows_py(results)
-        const = ls.constants
-        return kernels.agent_rows(results, EGO, self._special_ids, self._sizes, DEFAULT_SIZE, const.VAR_POSITION,
-                                  const.VAR_ANGLE, const.VAR_SPEED, OBSTACLE, KIND_STATIC, KIND_VEHICLE)
+        return kernels.agent_rows(results, EGO, self._special_ids, self._sizes, DEFAULT_SIZE, *_subscribed(), OBSTACLE,
+                                  KIND_STATIC, KIND_VEHICLE)
 
     def agent_rows_py(self, results: dict[str, dict[int, Any]]) -> tuple[list[str], list[tuple[float, ...]]]:
         """``agent_rows`` in plain Python over the subscription results (the reference of the C kernel):
         one pass, no per-vehicle numpy calls."""
-        ls = _libsumo()
-        pos_key = ls.constants.VAR_POSITION
-        ang_key = ls.constants.VAR_ANGLE
-        spd_key = ls.constants.VAR_SPEED
+        pos_key, ang_key, spd_key = _subscribed()
         ids: list[str] = []
         rows: list[tuple[float, ...]] = []
         sizes = self._sizes

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hcrmp_data.errors import HcrmpError
-from hcrmp_data.store.prune import pruned_files
+from hcrmp_data.store.artifact import pruned_files
 from hcrmp_data.store.store import Store, _make_read_only
 from hcrmp_data.store.writer import fsync_dir
 

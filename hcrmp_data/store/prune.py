@@ -18,8 +18,6 @@ from pathlib import Path
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.store.artifact import PRUNED_NAME, pruned_files, read_manifest
 
-__all__ = ["PRUNED_NAME", "prune", "pruned_files"]
-
 
 def prune(path: str | Path, files: dict[str, str]) -> list[str]:
     """Delete ``files`` (``{relpath: reason}``) from the finished artifact at ``path``; returns those removed.

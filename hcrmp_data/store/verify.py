@@ -21,9 +21,8 @@ from typing import Any
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.store import hashing
 from hcrmp_data.store import platform as _platform
-from hcrmp_data.store.artifact import MANIFEST_NAME, looks_like_id, read_manifest
+from hcrmp_data.store.artifact import MANIFEST_NAME, PRUNED_NAME, looks_like_id, pruned_files, read_manifest
 from hcrmp_data.store.ids import id_from_manifest, is_artifact_id
-from hcrmp_data.store.prune import PRUNED_NAME, pruned_files
 from hcrmp_data.store.store import TMP_DIR, Store
 
 LOCK_VERSION = 1

@@ -14,7 +14,7 @@ from hcrmp_data.cli import cli
 from hcrmp_data.pipelines import load_profile
 from hcrmp_data.pipelines.reference import read_index
 from hcrmp_data.store import Store
-from hcrmp_data.store.prune import pruned_files
+from hcrmp_data.store.artifact import pruned_files
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "checkpoints"

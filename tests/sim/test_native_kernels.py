@@ -83,6 +83,8 @@ def test_agents_view_refuses_what_round_refuses() -> None:
         agents_view(rows, eye, ego_box, ego, n, k)
     with pytest.raises(TypeError):
         agents_view([("a",) * 8], eye, ego_box, ego, n, k)
+    with pytest.raises(ValueError, match="max_agents"):
+        C.agents_view(rows[:1], *eye, ego_box, ego, n, 0, math.hypot, KERNEL_CONSTANTS)
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # 1e300 to float32: inf

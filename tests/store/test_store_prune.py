@@ -9,8 +9,9 @@ import pytest
 
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.store import Store
+from hcrmp_data.store.artifact import PRUNED_NAME, pruned_files
 from hcrmp_data.store.merge import merge_stores
-from hcrmp_data.store.prune import PRUNED_NAME, prune, pruned_files
+from hcrmp_data.store.prune import prune
 from hcrmp_data.store.verify import verify
 from tests.store.helpers import spec, steps_table
 

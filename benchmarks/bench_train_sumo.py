@@ -1,28 +1,39 @@
-"""End-to-end PPO training throughput on a SUMO scenario, next to Stable-Baselines3 PPO on the same env.
+"""End-to-end PPO training throughput on SUMO in the experiments' configuration, next to Stable-Baselines3.
 
-Env: ``overtaking`` at ``medium`` density through the learner's env (``rl.envs.HintEnv`` for
-``--method ppo``: the raw 104-entry state, the env's scalar reward). Network: SB3's ``MlpPolicy``
-shape on both sides (separate tanh MLPs [64, 64] for actor and critic, J = 1 frame, no GRU).
-Hyperparameters: SB3's PPO defaults (n_steps 2048 per env, batch 64, 10 epochs, lr 3e-4), one
-torch thread. Throughput = env steps / wall seconds of collection + updates (ours: the sum of the
-per-update times; SB3: ``model.learn``), so process start-up is left out of both; the end-to-end
-wall time including our worker start-up is reported too. Also reported: process CPU microseconds per
-env step over updates 2..n (``cpu_us_per_step``; with one env the process holds env and learner on
-both sides) and ``cpu_ratio_sb3_vs_ours_1env`` of the round medians, less noisy than wall time on a
-shared machine.
+What is timed, per run, each run in its own spawned process (libsumo: one simulation per process;
+this parent never imports it), ``--updates`` PPO updates of n_envs x n_steps (4 x 256) env steps:
 
-Runs, in one invocation (sequential, each in its own spawned process so libsumo never runs in this
-one and every run starts cold):
+* ``ours-ppo``: ``rl.stage.train_checkpoint`` itself, i.e. what ``hcrmp-data train --method ppo``
+  does: DEFAULT_PPO as ``resolve_ppo`` resolves it (today 4 envs in async spawned workers, n_steps 256,
+  minibatch 256, 10 epochs, lr 3e-4 annealed, reward normalisation, Beta policy, GRU 64 over J = 4
+  frames, tanh trunks [64, 64], 1 critic, one torch thread), a checkpoint written after every update.
+* ``ours-hcrmp``: the same for ``--method hcrmp``: 3 critics, ASR + lambda appended to the state,
+  lambda per step from the hints through the Semantic Cache (``scm.preseed = true``, as the shipped
+  profiles set), every lookup drained and stored after each update.
+* ``sb3``: SB3 PPO, its nearest equivalent: the same 4 envs (``rl.envs.make_learner_env`` with
+  ``--method ppo``: the raw state, the env's scalar reward) in a spawned ``SubprocVecEnv``, the same
+  n_steps, batch, epochs, annealed lr, gamma, GAE lambda, clip, ``VecNormalize(norm_obs=False,
+  norm_reward=True)``, separate tanh MLPs [64, 64] for pi and vf, one torch thread. It differs in what
+  SB3 lacks: a Gaussian policy (ours: Beta), an MLP over ``VecFrameStack(4)`` (ours: a GRU over the
+  same 4 frames), 1 critic (ours-hcrmp: 3), no checkpoint per update.
 
-* ``ours-1env``: 1 env; as ``hcrmp-data train --envs 1`` does, the learner runs in the env's spawned
-  process (no per-step IPC)
-* ``sb3-1env``: SB3 PPO with its in-process DummyVecEnv (its fastest one-env setup), same env
-* ``sb3-1env-subproc``: SB3 with the env in a SubprocVecEnv worker (SB3's process layout of ours-Nenv)
-* ``ours-Nenv``: N envs in parallel worker processes (``--parallel N``, n_steps 2048 / N per env)
+Figures per run: ``steps_per_s`` = env steps / seconds of collection + update (start-up excluded;
+ours: each update as ``ppo.train`` times it, so the checkpoint write and lookup drain between
+updates are left out; SB3: from its first rollout to the end of ``learn``), and
+``end_to_end_steps_per_s`` = env steps / seconds from creating the env workers to closing them
+(ours: ``train_checkpoint``'s ``wall_s``; ``command_s`` adds writing the artifact). ``start_s``:
+seconds before the first update began (ours: store set-up, workers spawned, envs reset; SB3: its
+workers, which import torch, its model, its reset); SB3's ``close_s``: closing its workers. Rounds
+alternate ours-ppo, sb3, ours-hcrmp; the runs report medians over rounds, the ratios are of those
+medians (and per round, for the spread).
 
-Floors (issue 6): ours-1env >= 1.0 x sb3-1env; ours with parallel workers >= 300 env steps/s on 2 cores.
+The hints for ours-hcrmp are built first, untimed, in a temporary home as tests/cli does: a KB with
+the hash embedder (training never embeds text: the SCM looks hints up by condition vector, so the
+embedder only changes which passages anchored the weights, not the cost), a scripted rollout of
+ROLLOUT_EPISODES episodes on the benchmarked cell, and surrogate hints with 4 samples per condition.
 
-    python benchmarks/bench_train_sumo.py [--updates 3] [--parallel 2] [--out sumo_train.json]
+    python benchmarks/bench_train_sumo.py [--updates 8] [--rounds 3] [--scenario overtaking]
+        [--density medium] [--out sumo_train.json]
 """
 
 from __future__ import annotations
@@ -32,155 +43,230 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import shutil
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from importlib.metadata import version
+from pathlib import Path
+from queue import Empty
 from typing import Any
 
-SCENARIO, DENSITY = "overtaking", "medium"
-N_STEPS = 2048  # SB3's default rollout length (per update, all envs together here)
+from hcrmp_data.rl.config import SCENARIOS
+from hcrmp_data.rollout.config import DENSITIES  # the rollout's densities: the hints need one
+
+ROLLOUT_EPISODES = 10  # the smoke profile's rollout budget per cell
+FIGURES = ("steps_per_s", "end_to_end_steps_per_s")  # env steps/s: collection + update; end to end
+SB3_DIFFERENCES = ["policy: Gaussian (SB3) vs Beta (ours)",
+                   "memory: MLP over VecFrameStack(4) (SB3) vs GRU over the same 4 frames (ours)",
+                   "critics: 1 (SB3, ours-ppo) vs 3 (ours-hcrmp: safety, efficiency, comfort)",
+                   "observation: raw state (SB3, ours-ppo) vs raw + ASR + lambda (ours-hcrmp)",
+                   "ours writes a checkpoint after every update (and ours-hcrmp its SCM lookups), SB3 nothing"]
 
 
-def _env(index: int, n_envs: int, log_dir: str) -> Any:
-    os.environ.setdefault("HCRMP_HOME", log_dir)
-    from hcrmp_data.rl.envs import EnvSpec, make_learner_env
+def build_hints(home: str, scenario: str, density: str, queue: Any) -> None:
+    """KB (hash embedder), scripted rollout and surrogate hints in ``home``; untimed set-up."""
+    from hcrmp_data.hints.config import HintsConfig
+    from hcrmp_data.hints.gen import gen_hints
+    from hcrmp_data.kb.build import build_kb
+    from hcrmp_data.rollout.build import build_rollout
+    from hcrmp_data.rollout.config import RolloutConfig
 
-    return make_learner_env(EnvSpec("ppo", SCENARIO, DENSITY, 0, index=index, n_envs=n_envs))
+    kb = build_kb(home, embedder="hash").artifact.id
+    rollout = build_rollout(home, RolloutConfig(scenario, density, episodes=ROLLOUT_EPISODES, seed=0)).artifact.id
+    hints = gen_hints(home, HintsConfig(samples=4, seed=0), conditions=[rollout], kb=kb)
+    queue.put({"kb": kb, "rollout": rollout, "hints": hints.artifact.id,
+               "hinted_conditions": hints.summary.get("conditions")})
 
 
-def run_ours(n_envs: int, updates: int, workers: int, log_dir: str, queue: Any) -> None:
-    os.environ["HCRMP_HOME"] = log_dir
-    from hcrmp_data.rl.envs import EnvSpec, env_fns, make_worker_envs
-    from hcrmp_data.rl.networks import NetworkConfig
-    from hcrmp_data.rl.ppo import PPOConfig, train
+def train_config(method: str, scenario: str, density: str, steps: int) -> Any:
+    """The TrainConfig of ``hcrmp-data train --method METHOD`` with the profiles' ``scm.preseed = true``."""
+    from hcrmp_data.rl.config import TrainConfig
+    from hcrmp_data.rl.methods import get_method
 
-    n_steps = N_STEPS // n_envs
-    config = PPOConfig(seed=0, total_steps=updates * N_STEPS, n_envs=n_envs, n_steps=n_steps, minibatch_size=64,
-                       n_epochs=10, gamma=0.99, gae_lambda=0.95, learning_rate=3e-4, vector_env="async",
-                       network=NetworkConfig(frames=1, gru_size=0, hidden_sizes=(64, 64)))
-    specs = [EnvSpec("ppo", SCENARIO, DENSITY, 0, index=i, n_envs=n_envs) for i in range(n_envs)]
-    cpu: list[float] = []  # process CPU time at the end of each update
+    scm = {"preseed": True} if get_method(method).needs_hints else {}
+    return TrainConfig(method=method, scenario=scenario, density=density, steps=steps, seed=0, scm=scm)
+
+
+def run_ours(home: str, method: str, scenario: str, density: str, steps: int, hints: str | None,
+             queue: Any) -> None:
+    import hcrmp_data.rl.ppo  # noqa: F401  (torch imported before the clock starts, as on SB3's side)
+    from hcrmp_data.rl.stage import train_checkpoint
+
+    rows: list[tuple[Any, float]] = []  # (curve row, when it was reported)
     t0 = time.perf_counter()
-    # one env: the learner runs in the env's (spawned) process, as ``hcrmp-data train --envs 1`` does
-    result = train(config, env_fns(specs), make_envs=lambda fns: make_worker_envs(fns, workers, in_process=n_envs == 1),
-                   on_update=lambda row: cpu.append(time.process_time()))
-    wall = time.perf_counter() - t0
-    per_update = [r.steps_per_s for r in result.curve]
-    busy = sum(config.batch_size / s for s in per_update)
-    queue.put({"env_steps": result.env_steps, "steps_per_s": result.env_steps / busy, "wall_s": wall,
-               "episodes_ended": sum(r.episodes for r in result.curve),
-               "end_to_end_steps_per_s": result.env_steps / wall, "n_envs": n_envs, "workers": workers,
-               "per_update_steps_per_s": per_update,
-               **(_cpu_per_step(cpu) if n_envs == 1 else {})})  # with workers the envs' CPU is elsewhere
+    result = train_checkpoint(home, train_config(method, scenario, density, steps), hints,
+                              progress=lambda row, shares: rows.append((row, time.perf_counter())))
+    command_s = time.perf_counter() - t0
+    assert result.created, "a fresh home trains from scratch"
+    s = result.summary
+    seconds = [rows[0][0].env_steps / r.steps_per_s for r, _ in rows]  # each update as ppo.train times it
+    out = {"env_steps": s["env_steps"], "episodes_ended": sum(r.episodes for r, _ in rows),
+           "steps_per_s": s["env_steps"] / sum(seconds), "end_to_end_steps_per_s": s["env_steps"] / s["wall_s"],
+           "wall_s": s["wall_s"], "start_s": rows[0][1] - t0 - seconds[0], "command_s": command_s,
+           "per_update_steps_per_s": [r.steps_per_s for r, _ in rows]}
+    if "scm" in s:
+        out["scm_shares"] = s["scm"]["shares"]
+    queue.put(out)
 
 
-def run_sb3(updates: int, subproc: bool, log_dir: str, queue: Any) -> None:
-    os.environ["HCRMP_HOME"] = log_dir
+def sb3_config(ppo: Any) -> dict[str, Any]:
+    """SB3 PPO's settings, taken from our resolved PPOConfig so both sides share the numbers."""
+    return {"n_envs": ppo.n_envs, "vec_env": "SubprocVecEnv(spawn)", "n_steps": ppo.n_steps,
+            "batch_size": ppo.minibatch_size, "n_epochs": ppo.n_epochs, "learning_rate": ppo.learning_rate,
+            "anneal_lr": ppo.anneal_lr, "gamma": ppo.gamma, "gae_lambda": ppo.gae_lambda,
+            "clip_range": ppo.clip_range, "ent_coef": ppo.ent_coef, "vf_coef": ppo.vf_coef,
+            "max_grad_norm": ppo.max_grad_norm, "frame_stack": ppo.network.frames,
+            "normalize_reward": ppo.normalize_reward, "norm_obs": False,
+            "net_arch": {"pi": list(ppo.network.hidden_sizes), "vf": list(ppo.network.hidden_sizes)},
+            "activation": "tanh", "policy": "MlpPolicy (diagonal Gaussian)", "torch_threads": 1}
+
+
+def run_sb3(home: str, scenario: str, density: str, steps: int, cfg: dict[str, Any], queue: Any) -> None:
     import functools
 
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import SubprocVecEnv
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecFrameStack, VecNormalize
+
+    from hcrmp_data.rl.envs import EnvSpec, make_learner_env
 
     torch.set_num_threads(1)
-    if subproc:
-        env = SubprocVecEnv([functools.partial(_env, 0, 1, log_dir)], start_method="spawn")
-    else:
-        env = _env(0, 1, log_dir)
-    from stable_baselines3.common.callbacks import BaseCallback
 
-    class RolloutStarts(BaseCallback):  # process CPU time at the start of each rollout (= end of the last update)
+    class Clock(BaseCallback):  # the first rollout's start, and episodes ended
         def __init__(self) -> None:
             super().__init__()
-            self.cpu: list[float] = []
+            self.start, self.ended = 0.0, 0
 
         def _on_rollout_start(self) -> None:
-            self.cpu.append(time.process_time())
+            self.start = self.start or time.perf_counter()
 
         def _on_step(self) -> bool:
+            self.ended += int(self.locals["dones"].sum())
             return True
 
-    starts = RolloutStarts()
-    model = PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=64, n_epochs=10, learning_rate=3e-4, gamma=0.99,
-                gae_lambda=0.95, seed=0, device="cpu", verbose=0, policy_kwargs={"net_arch": [64, 64]})
+    n, lr = cfg["n_envs"], cfg["learning_rate"]
     t0 = time.perf_counter()
-    model.learn(total_timesteps=updates * N_STEPS, callback=starts)
-    wall = time.perf_counter() - t0
-    cpu = [*starts.cpu[1:], time.process_time()]  # the ends of updates 1..n
-    steps = int(model.num_timesteps)
-    episodes = env.get_attr("_local_episode")[0] if subproc else env._local_episode
+    fns = [functools.partial(make_learner_env, EnvSpec("ppo", scenario, density, 0, index=i, n_envs=n, home=home))
+           for i in range(n)]
+    env = VecNormalize(VecFrameStack(SubprocVecEnv(fns, start_method="spawn"), cfg["frame_stack"]), norm_obs=False,
+                       norm_reward=cfg["normalize_reward"], gamma=cfg["gamma"])
+    model = PPO("MlpPolicy", env, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], n_epochs=cfg["n_epochs"],
+                learning_rate=(lambda remaining: lr * remaining) if cfg["anneal_lr"] else lr, gamma=cfg["gamma"],
+                gae_lambda=cfg["gae_lambda"], clip_range=cfg["clip_range"], ent_coef=cfg["ent_coef"],
+                vf_coef=cfg["vf_coef"], max_grad_norm=cfg["max_grad_norm"], seed=0, device="cpu", verbose=0,
+                policy_kwargs={"net_arch": cfg["net_arch"], "activation_fn": torch.nn.Tanh})
+    clock = Clock()
+    model.learn(total_timesteps=steps, callback=clock)
+    learned = time.perf_counter()
     env.close()
-    queue.put({"env_steps": steps, "steps_per_s": steps / wall, "wall_s": wall, "n_envs": 1,
-               "episodes_started": int(episodes) + 1, **_cpu_per_step(cpu)})
+    wall = time.perf_counter() - t0
+    done = int(model.num_timesteps)
+    queue.put({"env_steps": done, "episodes_ended": clock.ended, "steps_per_s": done / (learned - clock.start),
+               "end_to_end_steps_per_s": done / wall, "wall_s": wall, "start_s": clock.start - t0,
+               "close_s": t0 + wall - learned})
 
 
-def _cpu_per_step(cpu_at_update_ends: list[float]) -> dict[str, Any]:
-    """Process CPU microseconds per env step over updates 2..n (collection + update; start-up left out).
+def resolved_ppo(method: str, scenario: str, density: str, steps: int) -> Any:
+    from hcrmp_data.rl.methods import get_method
+    from hcrmp_data.rl.stage import resolve_ppo
 
-    This process's CPU only: with one env it holds the env, the learner and SB3 alike, so it is the
-    same work measured on both sides, and less sensitive than wall time to other jobs on the machine.
-    """
-    if len(cpu_at_update_ends) < 2:
-        return {}
-    steps = (len(cpu_at_update_ends) - 1) * N_STEPS
-    return {"cpu_us_per_step": 1e6 * (cpu_at_update_ends[-1] - cpu_at_update_ends[0]) / steps}
+    return resolve_ppo(train_config(method, scenario, density, steps), get_method(method))
 
 
 def spawn(target: Any, *args: Any) -> dict[str, Any]:
+    """``target(*args, queue)`` in a fresh spawned process; its one result (a crash is an error here)."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     proc = ctx.Process(target=target, args=(*args, queue))
     proc.start()
-    out = queue.get()
+    while True:
+        try:
+            out = queue.get(timeout=5.0)
+            break
+        except Empty:
+            if not proc.is_alive():
+                raise RuntimeError(f"{target.__name__} died (exit code {proc.exitcode})") from None
     proc.join()
     return out
 
 
+def fresh_home(base: Path, root: Path, name: str) -> str:
+    """A copy of the home holding the hints: every run trains from scratch (no existing checkpoint id)."""
+    target = root / name
+    shutil.copytree(base, target)
+    return str(target)
+
+
+def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {k: statistics.median(r[k] for r in results) for k in (*FIGURES, "wall_s", "start_s")}
+    return {**out, "env_steps": results[0]["env_steps"], "rounds": results}
+
+
+def machine() -> dict[str, Any]:
+    cpuinfo = Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []
+    cpu = next((line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")), "")
+    git = subprocess.run(["git", "describe", "--always", "--dirty"], capture_output=True, text=True,
+                         cwd=Path(__file__).parent)
+    return {"nproc": len(os.sched_getaffinity(0)), "cpu": cpu or platform.processor(), "platform": platform.platform(),
+            "python": platform.python_version(), "git": git.stdout.strip() or "unknown"}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--updates", type=int, default=3, help="PPO updates of 2048 env steps per run")
-    parser.add_argument("--parallel", type=int, nargs="+", default=[2, 4], help="env counts of the parallel runs")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes simulating at once (parallel runs)")
-    parser.add_argument("--rounds", type=int, default=1,
-                        help="alternate the one-env runs this many times (ours, sb3, ours, sb3...); medians")
+    parser.add_argument("--updates", type=int, default=8, help="PPO updates per run (of n_envs x n_steps env steps)")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of ours-ppo, sb3, ours-hcrmp; medians")
+    parser.add_argument("--scenario", choices=SCENARIOS, default="overtaking")
+    parser.add_argument("--density", choices=DENSITIES, default="medium")
     parser.add_argument("--out", default=None, help="also write the JSON summary here")
     args = parser.parse_args()
-    log_dir = tempfile.mkdtemp(prefix="bench-train-sumo-")
-    runs: dict[str, Any] = {}
-    rounds: dict[str, list[dict[str, Any]]] = {"ours-1env": [], "sb3-1env": []}
-    for _ in range(args.rounds):  # alternating, so a load change on a shared machine hits both sides
-        rounds["ours-1env"].append(spawn(run_ours, 1, args.updates, 1, log_dir))
-        rounds["sb3-1env"].append(spawn(run_sb3, args.updates, False, log_dir))
-    for name, results in rounds.items():
-        order = sorted(results, key=lambda r: r["steps_per_s"])
-        runs[name] = {**order[len(order) // 2], "rounds_steps_per_s": [r["steps_per_s"] for r in results],
-                      "rounds_cpu_us_per_step": [r.get("cpu_us_per_step") for r in results]}
-    runs["sb3-1env-subproc"] = spawn(run_sb3, args.updates, True, log_dir)
-    for n in args.parallel:
-        runs[f"ours-{n}env-{min(args.workers, n)}workers"] = spawn(run_ours, n, args.updates, min(args.workers, n),
-                                                                   log_dir)
-    ratio = runs["ours-1env"]["steps_per_s"] / runs["sb3-1env"]["steps_per_s"]
-    cpu = {name: sorted(r["cpu_us_per_step"] for r in rounds[name] if "cpu_us_per_step" in r) for name in rounds}
-    cpu_ratio = (cpu["sb3-1env"][len(cpu["sb3-1env"]) // 2] / cpu["ours-1env"][len(cpu["ours-1env"]) // 2]
-                 if cpu["ours-1env"] and cpu["sb3-1env"] else None)  # > 1: ours spends less CPU per step
-    best_parallel = max(v["steps_per_s"] for k, v in runs.items() if k.startswith("ours-") and v["n_envs"] > 1)
+    load_before = os.getloadavg()
+    cell = (args.scenario, args.density)
+    ppo = {m: resolved_ppo(m, *cell, 1) for m in ("ppo", "hcrmp")}
+    steps = args.updates * ppo["ppo"].batch_size
+    sb3 = sb3_config(ppo["ppo"])
+    root = Path(tempfile.mkdtemp(prefix="bench-train-sumo-"))
+    try:
+        base = root / "base"
+        t0 = time.perf_counter()
+        hints = spawn(build_hints, str(base), *cell)
+        hints["build_s"] = time.perf_counter() - t0
+        results: dict[str, list[dict[str, Any]]] = {"ours-ppo": [], "sb3": [], "ours-hcrmp": []}
+        for r in range(args.rounds):  # alternating, so a load change on a shared machine hits every side
+            results["ours-ppo"].append(spawn(run_ours, fresh_home(base, root, f"ppo-{r}"), "ppo", *cell, steps, None))
+            results["sb3"].append(spawn(run_sb3, fresh_home(base, root, f"sb3-{r}"), *cell, steps, sb3))
+            results["ours-hcrmp"].append(spawn(run_ours, fresh_home(base, root, f"hcrmp-{r}"), "hcrmp", *cell,
+                                               steps, hints["hints"]))
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    assert "libsumo" not in sys.modules, "libsumo ran in the benchmark's parent"
+    runs = {name: summarise(rs) for name, rs in results.items()}
+    ratios = {f"{ours}/sb3": {**{key: runs[ours][key] / runs["sb3"][key] for key in FIGURES},
+                              "per_round_steps_per_s": [a["steps_per_s"] / b["steps_per_s"]
+                                                        for a, b in zip(results[ours], results["sb3"], strict=True)]}
+              for ours in ("ours-ppo", "ours-hcrmp")}
+    from hcrmp_data.config import to_dict
+
     summary = {
-        "scenario": SCENARIO, "density": DENSITY, "updates": args.updates, "n_steps_per_update": N_STEPS,
-        "runs": runs,
-        "ratio_ours_vs_sb3_1env": ratio,
-        "cpu_ratio_sb3_vs_ours_1env": cpu_ratio,
-        "floors": {"ours_1env_vs_sb3 >= 1.0": ratio >= 1.0, "parallel >= 300 steps/s": best_parallel >= 300.0},
-        "cpu_count": os.cpu_count(), "python": platform.python_version(),
-        "load_average_after": os.getloadavg(),
-        "versions": {p: version(p) for p in ("torch", "gymnasium", "stable-baselines3", "eclipse-sumo", "numpy")},
+        "benchmark": __doc__.splitlines()[0], "scenario": args.scenario, "density": args.density,
+        "updates": args.updates, "env_steps_per_update": ppo["ppo"].batch_size, "rounds": args.rounds,
+        "ratios": ratios, "runs": runs,
+        "config": {"ours-ppo": {**to_dict(ppo["ppo"]), "total_steps": steps},
+                   "ours-hcrmp": {**to_dict(ppo["hcrmp"]), "total_steps": steps, "scm": {"preseed": True}},
+                   "sb3": sb3, "sb3_differs": SB3_DIFFERENCES},
+        "hints": {**hints, "kb_embedder": "hash", "rollout_episodes": ROLLOUT_EPISODES, "samples": 4},
+        "machine": {**machine(), "load_average_before": load_before, "load_average_after": os.getloadavg()},
+        "versions": {p: version(p) for p in ("hcrmp-data", "torch", "gymnasium", "stable-baselines3",
+                                             "eclipse-sumo", "numpy")},
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
     }
     text = json.dumps(summary, indent=2)
     print(text)
     if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text + "\n")
+        Path(args.out).write_text(text + "\n")
 
 
 if __name__ == "__main__":

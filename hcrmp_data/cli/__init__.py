@@ -12,6 +12,7 @@ import sys
 import click
 
 from hcrmp_data import __version__
+from hcrmp_data.cli import bench_learn as bench_learn_commands
 from hcrmp_data.cli import export as export_commands
 from hcrmp_data.cli import hints as hints_commands
 from hcrmp_data.cli import kb as kb_commands
@@ -47,8 +48,8 @@ def cli(ctx: click.Context, home: str | None) -> None:
     ctx.obj = Context(home=resolve_home(home))
 
 
-for module in (sim_commands, store_commands, kb_commands, rollout_commands, hints_commands, query_commands,
-               export_commands, train_commands, repro_commands):
+for module in (sim_commands, bench_learn_commands, store_commands, kb_commands, rollout_commands, hints_commands,
+               query_commands, export_commands, train_commands, repro_commands):
     module.register(cli)
 
 

@@ -51,7 +51,7 @@ def drive_cmd(ctx: Context, policy: str, scenarios: tuple[str, ...], densities: 
 
 @click.group("bench")
 def bench_group() -> None:
-    """Benchmarks of the hot paths, each against a baseline measured in the same run."""
+    """Benchmarks, each against a baseline measured in the same run (learn: beside scripted and trivial policies)."""
 
 
 @bench_group.command("env")

@@ -15,6 +15,8 @@ Write it (and the profile's lock file from the same run) with ``make reference``
 ``python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock``;
 ``--from-home H`` ships a run already finished in ``H`` (paper-lite takes hours) instead of running it,
 and ``--shard i/n`` (repeatable) ships just those finished shards' cells, whole cells only.
+``--withdraw`` takes a profile's entry out (with the artifacts no other profile ships) when a change
+to training means the code no longer reproduces it.
 Each profile's entry is replaced on its own; the other profiles' artifacts stay.
 """
 
@@ -66,12 +68,8 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
     index = read_index(out)
     index.pop(profile, None)
     ids = reference_ids(Store(home), artifacts)
-    keep = set(ids) | {i for stages in index.values() for i in reference_ids(Store(out), stages)}
     target = Store(out)
-    for artifact in target.list():
-        if artifact.id not in keep:  # the profile's previous run, shared with no other profile
-            _make_writable(artifact.path)
-            shutil.rmtree(artifact.path)
+    _remove_unreferenced(target, index, keep=set(ids))
     merge_stores(target, [home], only=set(ids))
     for aid in ids:
         artifact = target.open(aid)
@@ -83,8 +81,35 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
             continue
         prune(artifact.path, {rel: why for rel, why in files.items() if (artifact.path / rel).is_file()})
     index[profile] = {s: a for s, a in artifacts.items() if s.startswith(SHIPPED_PREFIXES)}
-    (out / INDEX_FILE).write_text(json.dumps({"profiles": index}, indent=2, sort_keys=True) + "\n")
+    _write_index(out, index)
     return ids
+
+
+def withdraw(profile: str, out: str | Path) -> list[str]:
+    """Take a profile's entry out of ``out`` (its run no longer matches the code); returns the removed ids."""
+    out = Path(out)
+    index = read_index(out)
+    if index.pop(profile, None) is None:
+        raise SystemExit(f"{out}: ships no profile {profile!r} (it ships {', '.join(sorted(read_index(out)))})")
+    removed = _remove_unreferenced(Store(out), index, keep=set())
+    _write_index(out, index)
+    return removed
+
+
+def _remove_unreferenced(target: Store, index: dict[str, dict[str, str]], keep: set[str]) -> list[str]:
+    """Delete every artifact of ``target`` that no profile of ``index`` ships and ``keep`` does not name."""
+    keep = keep | {i for stages in index.values() for i in reference_ids(target, stages)}
+    removed = []
+    for artifact in target.list():
+        if artifact.id not in keep:
+            _make_writable(artifact.path)
+            shutil.rmtree(artifact.path)
+            removed.append(artifact.id)
+    return removed
+
+
+def _write_index(out: Path, index: dict[str, dict[str, str]]) -> None:
+    (out / INDEX_FILE).write_text(json.dumps({"profiles": index}, indent=2, sort_keys=True) + "\n")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -101,7 +126,13 @@ def main(argv: list[str] | None = None) -> None:
                         help="a home where the profile already ran to the end (its stages are found, not rerun)")
     parser.add_argument("--shard", action="append", default=[], metavar="I/N",
                         help="ship only these shards' cells (repeatable; with --from-home, where they finished)")
+    parser.add_argument("--withdraw", action="store_true",
+                        help="remove --profile's entry from --out instead (a run the code no longer reproduces)")
     args = parser.parse_args(argv)
+    if args.withdraw:
+        removed = withdraw(args.profile, args.out)
+        print(f"withdrew profile {args.profile} from {args.out}: removed {len(removed)} artifacts")
+        return
     profile, _ = load_profile(args.profile)
     with tempfile.TemporaryDirectory() as scratch:
         home = Path(args.from_home) if args.from_home else Path(scratch)

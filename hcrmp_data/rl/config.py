@@ -24,10 +24,12 @@ DEFAULT_PPO: dict[str, Any] = {
     "gamma": 0.99,
     "gae_lambda": 0.95,
     "learning_rate": 3e-4,
+    "anneal_lr": True,
+    "normalize_reward": True,
     "ent_coef": 0.0,
     "clip_range": 0.2,
     "vector_env": "async",
-    "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64},
+    "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64, "init_concentration": 8.0},
 }
 
 

@@ -40,6 +40,9 @@ class NetworkConfig:
     activation: Literal["tanh", "relu"] = "tanh"  # hidden-layer nonlinearity
     ortho_init: bool = True  # orthogonal init (gains sqrt 2 / 0.01 policy head / 1 value head), as SB3
     beta_eps: float = 1e-6  # Beta samples are clamped to [eps, 1-eps] so log-probs stay finite
+    # alpha = beta of the starting policy (the head's bias); None: softplus(0) + 1 = 1.69, an action std of
+    # ~0.5 on [-1, 1]. 8 gives ~0.24: the spread that exploration on the road needs (docs/rl.md).
+    init_concentration: float | None = None
 
     def __post_init__(self) -> None:
         if self.frames < 1:
@@ -52,6 +55,8 @@ class NetworkConfig:
             raise ConfigError(f"network.activation: {self.activation!r} is not one of 'tanh', 'relu'")
         if not 0.0 < self.beta_eps < 0.01:
             raise ConfigError(f"network.beta_eps: must lie in (0, 0.01), got {self.beta_eps}")
+        if self.init_concentration is not None and not self.init_concentration > 1.0:
+            raise ConfigError(f"network.init_concentration: must be > 1 (or null), got {self.init_concentration}")
         object.__setattr__(self, "hidden_sizes", tuple(self.hidden_sizes))
 
 
@@ -119,6 +124,9 @@ class ActorCritic(nn.Module):
         self.register_buffer("act_scale", (act_high - act_low).detach().clone().float())
         self.actor_trunk = FrameEncoder(obs_dim, cfg)
         self.actor_head = _init(nn.Linear(self.actor_trunk.out_dim, 2 * self.act_dim), 0.01, cfg.ortho_init)
+        if cfg.init_concentration is not None:  # softplus(b) + 1 = c  <=>  b = log(exp(c - 1) - 1)
+            with torch.no_grad():
+                self.actor_head.bias.fill_(math.log(math.expm1(cfg.init_concentration - 1.0)))
         self.critic_trunks = nn.ModuleList(FrameEncoder(obs_dim, cfg) for _ in range(n_critics))
         self.critic_heads = nn.ModuleList(
             _init(nn.Linear(t.out_dim, 1), 1.0, cfg.ortho_init) for t in self.critic_trunks

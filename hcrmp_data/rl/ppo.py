@@ -8,12 +8,15 @@ actor follows the integrated advantage of the paper's Eq. 2,
 in the clipped objective of Eq. 3. ``lambda`` arrives per env step (fixed weights from the config,
 or a ``weight_fn``, which is where the Semantic Cache plugs in) and is stored with the transition.
 
-Normalisation rule: with ``normalize_advantage`` each critic's advantages are standardised over
-the whole rollout batch (zero mean, unit std) *before* weighting, and ``A_int`` is not
-re-standardised. So each term's spread is exactly ``lambda_i``, whatever the raw scale of its
-reward: a sparse, large collision penalty cannot swamp the LLM's weights, and multiplying any
-reward component by a constant leaves the policy update unchanged (``tests/rl/test_ppo.py``).
-With one critic and lambda = 1 this is ordinary per-batch advantage normalisation.
+Scale rule: lambda weights the critics' advantages *on their rewards' own scale*, so ``A_int`` is
+the advantage of the lambda-weighted reward ``sum_i lambda_i r_i`` (GAE is linear in the rewards),
+and with ``normalize_advantage`` the integrated ``A_int`` is standardised over the rollout batch,
+as SB3 and CleanRL standardise a single advantage. A terminal penalty keeps the weight its size
+gives it, and a noisy small term (comfort) stays small. With ``normalize_reward`` every critic's
+reward is divided by one shared running scale, the standard deviation of the discounted return of
+the env's scalar reward (SB3's ``VecNormalize``, CleanRL's ``NormalizeReward``): the value targets
+stay near unit scale and the components keep their ratios. With one critic and lambda = 1 this is
+ordinary PPO with reward scaling.
 
 Collection uses a Gymnasium vector env in ``SAME_STEP`` autoreset mode: the step that ends an
 episode returns the next episode's first observation and puts the real last one in
@@ -81,7 +84,8 @@ class PPOConfig:
     vf_coef: float = 0.5  # weight of the summed per-critic value losses (MSE, as SB3)
     max_grad_norm: float = 0.5  # global gradient-norm clip
     target_kl: float | None = None  # stop an update's epochs once approx KL > 1.5 * this (as SB3)
-    normalize_advantage: bool = True  # standardise each A_i per batch before weighting (see module doc)
+    normalize_advantage: bool = True  # standardise A_int over each rollout batch (see module doc)
+    normalize_reward: bool = False  # divide every critic's reward by the running std of the discounted return
     reward_components: tuple[str, ...] = ()  # info["rewards"] keys, one critic each; () = scalar reward
     critic_weights: tuple[float, ...] = ()  # fixed lambda, >= 0, summing to 1; () = equal weights
     torch_threads: int = 1  # torch intra-op threads, pinned for reproducible reductions
@@ -191,17 +195,55 @@ def check_weights(weights: NDArray[np.floating], where: str) -> None:
 def integrate_advantages(
     advantages: NDArray[np.floating], weights: NDArray[np.floating], normalize: bool
 ) -> NDArray[np.float64]:
-    """A_int = sum_i lambda_i * A_i over a batch, per the module's normalisation rule.
+    """A_int = sum_i lambda_i * A_i over a batch (Eq. 2), per the module's scale rule.
 
     Args:
-        advantages: ``[n_critics, B]`` per-critic advantages of one rollout batch.
+        advantages: ``[n_critics, B]`` per-critic advantages of one rollout batch, on their rewards' scale.
         weights: ``[B, n_critics]`` lambda of each sample.
-        normalize: standardise each critic's row over the batch before weighting.
+        normalize: standardise the integrated advantage over the batch.
     """
-    adv = np.asarray(advantages, dtype=np.float64)
+    a_int = (np.asarray(weights, dtype=np.float64).T * np.asarray(advantages, dtype=np.float64)).sum(axis=0)
     if normalize:
-        adv = (adv - adv.mean(axis=1, keepdims=True)) / (adv.std(axis=1, keepdims=True) + 1e-8)
-    return (np.asarray(weights, dtype=np.float64).T * adv).sum(axis=0)
+        a_int = (a_int - a_int.mean()) / (a_int.std() + 1e-8)
+    return a_int
+
+
+class ReturnScale:
+    """The running std of the discounted return of the scalar reward, SB3's ``VecNormalize`` rule.
+
+    Each env keeps its discounted return ``G = gamma * G + r`` (reset after an episode ends); the
+    variance of every G seen so far is tracked with Chan's parallel update, one batch per rollout.
+    ``scale`` is what every critic's reward is divided by.
+    """
+
+    def __init__(self, n_envs: int, gamma: float) -> None:
+        self.gamma = gamma
+        self.returns = np.zeros(n_envs)
+        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
+
+    def update(self, rewards: NDArray[np.floating], dones: NDArray[np.bool_]) -> None:
+        """Fold one rollout's scalar rewards ``[T, N]`` and episode ends ``[T, N]`` into the statistics."""
+        seen = np.empty_like(np.asarray(rewards, dtype=np.float64))
+        for t in range(len(rewards)):
+            self.returns = self.returns * self.gamma + rewards[t]
+            seen[t] = self.returns
+            self.returns[dones[t]] = 0.0
+        batch_mean, batch_var, n = float(seen.mean()), float(seen.var()), seen.size
+        delta, total = batch_mean - self.mean, self.count + n
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    @property
+    def scale(self) -> float:
+        return math.sqrt(self.var + 1e-8)
+
+    def state(self) -> dict[str, Any]:
+        return {"returns": self.returns.tolist(), "mean": self.mean, "var": self.var, "count": self.count}
+
+    def load(self, state: dict[str, Any]) -> None:
+        self.returns = np.asarray(state["returns"], dtype=np.float64)
+        self.mean, self.var, self.count = float(state["mean"]), float(state["var"]), float(state["count"])
 
 
 def push_frame(window: NDArray[np.float32], obs: NDArray[Any], restart: NDArray[np.bool_]) -> None:
@@ -321,6 +363,7 @@ def train(
         fixed_weights = np.broadcast_to(config.weights(), (N, C))
         act_low, act_scale = model.act_low.numpy(), model.act_scale.numpy()
 
+        return_scale = ReturnScale(N, config.gamma) if config.normalize_reward else None
         curve: list[CurveRow] = []
         start_update, env_steps = 0, 0
         env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
@@ -335,6 +378,8 @@ def train(
             model.load_state_dict(ckpt.model)
             optimizer.load_state_dict(ckpt.optimizer)
             restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
+            if return_scale is not None:
+                return_scale.load(ckpt.progress["return_scale"])
             start_update, env_steps = ckpt.progress["update"], ckpt.progress["env_steps"]
             curve = [CurveRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()})
                      for r in ckpt.progress["curve"]]
@@ -350,6 +395,7 @@ def train(
         b_conc = np.zeros((T, N, act_dim, 2), dtype=np.float32)  # the Beta's (alpha, beta) each x was drawn from
         b_values = np.zeros((C, T, N), dtype=np.float32)
         b_rewards = np.zeros((C, T, N), dtype=np.float64)
+        b_scalar = np.zeros((T, N), dtype=np.float64)  # the env's scalar reward: what the return scale tracks
         b_final_values = np.zeros((C, T, N), dtype=np.float32)  # V(real final obs), where truncated
         b_terminated = np.zeros((T, N), dtype=bool)
         b_truncated = np.zeros((T, N), dtype=bool)
@@ -372,20 +418,18 @@ def train(
                         raise ValueError(f"weight_fn returned shape {weights.shape}, expected {(N, C)}")
                     check_weights(weights, "weight_fn")
                 # Per step only what the next env step needs: the draw (== distribution().sample().clamp(eps,
-                # 1 - eps)) and the values; the log-densities are one call over the rollout, below. A torch op
-                # on one sample costs more in dispatch than in arithmetic, which is why the loop is lean.
+                # 1 - eps)). The critics' values and the log-densities are batched over the whole rollout below:
+                # a torch op on one sample costs more in dispatch than in arithmetic.
                 with torch.inference_mode():
-                    frames = torch.from_numpy(window)
-                    x_t, conc = model.draw(frames)
-                    values = model.values(frames)
+                    x_t, conc = model.draw(torch.from_numpy(window))
                 x = x_t.numpy()
                 action = act_low + act_scale * x  # model.to_env_action(x): the same two float32 roundings
                 b_frames[t], b_x[t], b_conc[t], b_weights[t] = window, x, conc.numpy(), weights
-                b_values[:, t] = values.numpy()
 
                 obs, reward, terminated, truncated, infos = envs.step(action)
                 done = terminated | truncated
                 b_rewards[:, t] = _component_rewards(infos, done, reward, config.reward_components)
+                b_scalar[t] = reward
                 b_terminated[t], b_truncated[t] = terminated, truncated
 
                 any_done = bool(done.any())
@@ -402,17 +446,21 @@ def train(
                     episode_return[done] = 0.0
                 push_frame(window, np.asarray(obs, dtype=np.float32), done)
             env_steps += T * N
+            B = T * N
             with torch.inference_mode():  # elementwise: the same bits as scoring each step's draw on its own
                 b_logp = beta_log_prob(torch.from_numpy(b_conc), torch.from_numpy(b_x)).numpy()
-
-            # ---- per-critic GAE, then the integrated advantage ----
-            with torch.inference_mode():
+                b_values[:] = model.values(torch.from_numpy(b_frames.reshape(B, J, obs_dim))).numpy().reshape(C, T, N)
                 last_values = model.values(torch.from_numpy(window)).numpy()
+
+            # ---- per-critic GAE on the scaled rewards, then the integrated advantage ----
+            rewards = b_rewards
+            if return_scale is not None:
+                return_scale.update(b_scalar, b_terminated | b_truncated)
+                rewards = b_rewards / return_scale.scale
             advantages, returns = gae(
-                b_rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
+                rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
                 config.gamma, config.gae_lambda,
             )
-            B = T * N
             f_frames = torch.from_numpy(b_frames.reshape(B, J, obs_dim))
             f_x = torch.from_numpy(b_x.reshape(B, act_dim))
             f_logp = torch.from_numpy(b_logp.reshape(B))
@@ -507,6 +555,7 @@ def train(
                         "update": update + 1,
                         "env_steps": env_steps,
                         "curve": [r._asdict() for r in curve],
+                        **({"return_scale": return_scale.state()} if return_scale is not None else {}),
                     },
                 )
         return TrainResult(model, curve, env_steps)
@@ -606,6 +655,7 @@ __all__ = [
     "check_weights",
     "checkpoint_dir_of",
     "evaluate",
+    "ReturnScale",
     "integrate_advantages",
     "load_policy",
     "make_vector_env",

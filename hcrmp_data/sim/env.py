@@ -27,7 +27,7 @@ from hcrmp_data.errors import HcrmpError
 from hcrmp_data.paths import logs_dir, resolve_home
 from hcrmp_data.sim import kinematics, observation
 from hcrmp_data.sim.agents import agents_view
-from hcrmp_data.sim.geometry import road_geometry, visible_targets
+from hcrmp_data.sim.geometry import NO_LANE_END, road_geometry, visible_targets
 from hcrmp_data.sim.metrics import EpisodeMetrics
 from hcrmp_data.sim.networks import net_path
 from hcrmp_data.sim.rewards import DEFAULT_WEIGHTS, RewardWeights, components
@@ -182,6 +182,8 @@ class HcrmpDrivingEnv(gym.Env):
         self._prev_accel = ego.accel
         rewards = components(collided=collided, off_road=not on_road, success=success, risk=frame["risk"],
                              progress=ego.x - prev.x, speed_limit=self.spec_.speed_limit, dt=STEP_LENGTH,
+                             lane_offset=lane_pos.offset / (0.5 * lane_pos.width),
+                             heading_error=wrap_angle(ego.heading - lane_pos.heading),
                              accel=ego.accel, jerk=jerk, lat_accel=ego.speed * ego.yaw_rate)
         reward = self.weights.combine(rewards)
         self._metrics.add(ego.speed, ego.accel, 0.5 * (prev.speed + ego.speed) * STEP_LENGTH)
@@ -305,6 +307,8 @@ class HcrmpDrivingEnv(gym.Env):
             _CANDIDATES_PER_SLOT * self.max_agents, self.max_agents)
         sight_lines = ((eye_x, eye_y), occluders, candidates, n_seen) if n_seen < len(candidates) else None
         risk = 0.0 if lead is None else _risk(*lead, self.limits.length)
+        if lane_pos.to_lane_end < NO_LANE_END:  # the end of the ego's lane is an obstacle ahead too
+            risk = max(risk, _ttc_risk(lane_pos.to_lane_end / max(ego.speed, 1e-3)))
         heading_error = wrap_angle(ego.heading - lane_pos.heading)
         w = lane_pos.width
         road = (
@@ -405,5 +409,9 @@ def _risk(dx: float, dvx: float, length: float, ego_length: float) -> float:
     closing = -dvx
     if closing <= 0.1:
         return 0.0
-    ttc = max(dx - 0.5 * length - 0.5 * ego_length, 0.0) / closing
+    return _ttc_risk(max(dx - 0.5 * length - 0.5 * ego_length, 0.0) / closing)
+
+
+def _ttc_risk(ttc: float) -> float:
+    """clip((2 s - TTC) / 2 s, 0, 1): 0 beyond 2 s to contact, 1 at contact."""
     return min(max((2.0 - ttc) / 2.0, 0.0), 1.0)

@@ -1,9 +1,14 @@
 """The ego's kinematic bicycle model: what the two normalised actions do to the car.
 
 Action[0] in [-1, 1]: throttle (> 0, up to ``max_accel``) or brake (< 0, up to ``max_brake``).
-Action[1] in [-1, 1]: steering command, a target front-wheel angle up to ``max_steer``, reached at
-``max_steer_rate``; the effective angle is further limited so that lateral acceleration stays below
-``max_lat_accel`` (tyre grip). Speeds are clipped to [0, max_speed]: no reversing.
+Action[1] in [-1, 1]: steering command, a target front-wheel angle as a share of the angle available
+at the current speed: the smaller of ``max_steer`` and the grip limit, the angle at which lateral
+acceleration reaches ``max_lat_accel``. The target is reached at ``max_steer_rate``. Speeds are
+clipped to [0, max_speed]: no reversing.
+
+Why a share of the available angle: at 20 m/s grip allows 0.034 rad, 7% of ``max_steer``. Were the
+command a share of ``max_steer``, every command beyond +-0.07 would steer as hard as grip allows, and
+a policy would have to act within that sliver of its range to hold a lane (docs/rl.md, "Learning").
 """
 
 from __future__ import annotations
@@ -47,15 +52,19 @@ class EgoState:
     yaw_rate: float = 0.0  # rad/s, last step
 
 
+def steer_limit(speed: float, limits: VehicleLimits) -> float:
+    """The largest front-wheel angle at ``speed``: ``max_steer``, or less where grip limits it (rad)."""
+    v_sq = max(speed * speed, 1e-6)
+    return min(limits.max_steer, math.atan(limits.max_lat_accel * limits.wheelbase / v_sq))
+
+
 def step(state: EgoState, throttle: float, steer_cmd: float, dt: float, limits: VehicleLimits) -> EgoState:
     """Advance the ego by ``dt`` seconds under a normalised action (kinematic bicycle at the centre)."""
     accel = throttle * (limits.max_accel if throttle >= 0 else limits.max_brake)
     speed = min(max(state.speed + accel * dt, 0.0), limits.max_speed)
     accel = (speed - state.speed) / dt  # the acceleration that actually happened
-    target = steer_cmd * limits.max_steer
-    v_sq = max(speed * speed, 1e-6)
-    grip = math.atan(limits.max_lat_accel * limits.wheelbase / v_sq)
-    target = max(-grip, min(grip, target))
+    grip = steer_limit(speed, limits)
+    target = steer_cmd * grip
     max_delta = limits.max_steer_rate * dt
     steer = state.steer + max(-max_delta, min(max_delta, target - state.steer))
     steer = max(-grip, min(grip, steer))

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcrmp_data.sim import observation as ob
-from hcrmp_data.sim.kinematics import VehicleLimits
+from hcrmp_data.sim.kinematics import VehicleLimits, steer_limit
 from hcrmp_data.sim.scenarios import LANE_WIDTH
+from hcrmp_data.sim.sumo import STEP_LENGTH
 
 STATIC_GAP = 7.0  # m kept to a stopped obstacle or pedestrian, room to steer around it
 STOP_BEFORE_LANE_END = 15.0  # m: room left to merge from a standstill
@@ -106,9 +107,11 @@ class ScriptedDriver:
             acc = acc_here
         lateral_error = self._target * LANE_WIDTH - offset
         steer = self._pure_pursuit(v, lateral_error, heading_err)
-        throttle = acc / self.limits.max_accel if acc >= 0 else acc / self.limits.max_brake
-        return np.array([np.clip(throttle, -1, 1), np.clip(steer / self.limits.max_steer, -1, 1)],
-                        dtype=np.float32)
+        throttle = float(np.clip(acc / self.limits.max_accel if acc >= 0 else acc / self.limits.max_brake, -1, 1))
+        accel = throttle * (self.limits.max_accel if throttle >= 0 else self.limits.max_brake)
+        speed_next = max(v + accel * STEP_LENGTH, 0.0)  # the speed at which the env grip-limits the angle
+        steer_cmd = steer / steer_limit(speed_next, self.limits)  # the angle as a share of the available one
+        return np.array([throttle, np.clip(steer_cmd, -1, 1)], dtype=np.float32)
 
     def _leader(self, agents: np.ndarray, side: int, v: float) -> tuple[float, float, bool] | None:
         """(gap, speed, is_static) of the nearest agent ahead in lane ``side``, pedestrians near the path too."""

@@ -86,3 +86,15 @@ def test_config_errors_name_the_field() -> None:
         NetworkConfig(activation="gelu")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="network.hidden_sizes"):
         NetworkConfig(hidden_sizes=())
+    with pytest.raises(ConfigError, match="network.init_concentration"):
+        NetworkConfig(init_concentration=1.0)
+
+
+def test_init_concentration_sets_the_starting_spread() -> None:
+    frames = torch.randn(256, 1, 3)
+    default = make().distribution(frames)
+    narrow = make(init_concentration=8.0).distribution(frames)
+    for param in (narrow.concentration1, narrow.concentration0):  # the head's tiny weights move it by < 1%
+        torch.testing.assert_close(param, torch.full_like(param, 8.0), rtol=0.01, atol=0.0)
+    torch.testing.assert_close(default.concentration1.mean(), torch.tensor(1.0 + 0.6931), rtol=0.01, atol=0.0)
+    assert (narrow.stddev < 0.52 * default.stddev).all()  # Beta(8, 8): std 0.121 of [0, 1], against 0.239

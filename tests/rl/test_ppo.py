@@ -10,9 +10,11 @@ import torch
 
 from hcrmp_data.config import from_dict
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.rl.gae import gae
 from hcrmp_data.rl.networks import NetworkConfig
 from hcrmp_data.rl.ppo import (
     PPOConfig,
+    ReturnScale,
     _component_rewards,
     evaluate,
     integrate_advantages,
@@ -76,38 +78,58 @@ def test_updates_round_up_to_whole_rollouts_like_sb3() -> None:
     assert cfg.n_updates == 25 and cfg.n_updates * cfg.batch_size == 102_400
 
 
-# ---- the normalisation rule -----------------------------------------------------------------
+# ---- the scale rule ------------------------------------------------------------------------
 
 
 def test_integrated_advantage_by_hand() -> None:
-    # critic 0: (1, 3) -> mean 2, std 1 -> (-1, 1); critic 1: (10, 10, ...) constant -> 0
+    # raw: (0.25 * 1 + 0.75 * 10, 0.5 * 3 + 0.5 * 10) = (7.75, 6.5); standardised: mean 7.125, std 0.625
     adv = np.array([[1.0, 3.0], [10.0, 10.0]])
     weights = np.array([[0.25, 0.75], [0.5, 0.5]])
-    np.testing.assert_allclose(integrate_advantages(adv, weights, normalize=True), [-0.25, 0.5], atol=1e-7)
     np.testing.assert_allclose(integrate_advantages(adv, weights, normalize=False), [7.75, 6.5])
+    np.testing.assert_allclose(integrate_advantages(adv, weights, normalize=True), [1.0, -1.0], atol=1e-7)
 
 
-def test_sparse_large_term_cannot_swamp_lambda() -> None:
-    """Each A_i is standardised per batch before weighting, so lambda alone sets each term's share."""
+def test_integrated_advantage_is_the_advantage_of_the_weighted_reward() -> None:
+    """GAE is linear in the rewards: A_int of per-critic GAE == GAE of sum_i lambda_i r_i (Eq. 2)."""
     gen = np.random.default_rng(0)
-    batch = 4096
-    collision = np.where(gen.random(batch) < 0.01, -500.0, 0.0) + gen.normal(0, 0.1, batch)  # sparse, huge
-    efficiency = gen.normal(0, 0.5, batch)  # dense, small
-    adv = np.stack([collision, efficiency])
-    weights = np.tile([0.1, 0.9], (batch, 1))  # the hint says: mostly efficiency
+    T, N = 64, 2
+    rewards = np.stack([np.where(gen.random((T, N)) < 0.02, -10.0, -0.01),  # sparse, large: safety
+                        gen.uniform(0.0, 0.1, (T, N)),  # dense: efficiency
+                        -0.01 * gen.random((T, N))])  # noisy, small: comfort
+    values = gen.normal(0, 1, (3, T, N))
+    terminated, truncated = gen.random((T, N)) < 0.05, np.zeros((T, N), bool)
+    zeros, last = np.zeros((3, T, N)), gen.normal(0, 1, (3, N))
+    lam = np.array([0.6, 0.3, 0.1])
+    per_critic, _ = gae(rewards, values, terminated, truncated, zeros, last, 0.99, 0.95)
+    a_int = integrate_advantages(per_critic.reshape(3, -1), np.tile(lam, (T * N, 1)), normalize=False)
+    weighted, _ = gae(np.tensordot(lam, rewards, 1), np.tensordot(lam, values, 1), terminated, truncated,
+                      np.zeros((T, N)), lam @ last, 0.99, 0.95)
+    np.testing.assert_allclose(a_int, weighted.reshape(-1), rtol=1e-10, atol=1e-12)
 
-    a_int = integrate_advantages(adv, weights, normalize=True)
-    assert np.corrcoef(a_int, efficiency)[0, 1] > 0.99  # the policy follows what lambda asks for
-    parts = [w * (a - a.mean()) / a.std() for w, a in zip((0.1, 0.9), adv, strict=True)]
-    np.testing.assert_allclose([p.std() for p in parts], [0.1, 0.9], rtol=1e-6)  # spread == lambda_i
+    # With critics that know nothing yet (V = 0), the comfort term's noise keeps its own small size in
+    # A_int; a per-critic standardisation would have given it a tenth of the spread, as lambda_comfort.
+    flat, _ = gae(rewards, zeros, terminated, truncated, zeros, np.zeros((3, N)), 0.99, 0.95)
+    comfort = lam[2] * flat[2].reshape(-1)
+    a_int = integrate_advantages(flat.reshape(3, -1), np.tile(lam, (T * N, 1)), normalize=False)
+    assert comfort.std() < 0.01 * a_int.std()
 
-    # Scale invariance: a reward component's units do not matter (1000x the collision term).
-    scaled = integrate_advantages(adv * np.array([[1000.0], [1.0]]), weights, normalize=True)
-    np.testing.assert_allclose(scaled, a_int, rtol=1e-6, atol=1e-9)
 
-    # Without the rule the 1% collision steps dominate despite lambda = 0.1.
-    raw = integrate_advantages(adv, weights, normalize=False)
-    assert np.corrcoef(raw, collision)[0, 1] > 0.9 and np.corrcoef(raw, efficiency)[0, 1] < 0.2
+def test_return_scale_tracks_the_discounted_return() -> None:
+    gen = np.random.default_rng(1)
+    rewards, dones = gen.normal(0.5, 1.0, (4000, 2)), gen.random((4000, 2)) < 0.01
+    scale = ReturnScale(2, gamma=0.9)
+    for t in range(0, 4000, 500):  # one rollout at a time
+        scale.update(rewards[t : t + 500], dones[t : t + 500])
+    returns, seen = np.zeros(2), []
+    for r, d in zip(rewards, dones, strict=True):
+        returns = 0.9 * returns + r
+        seen.append(returns.copy())
+        returns[d] = 0.0
+    np.testing.assert_allclose(scale.var, np.var(seen), rtol=1e-3)  # Chan's update == the variance of all
+    np.testing.assert_allclose(scale.mean, np.mean(seen), rtol=1e-3)
+    restored = ReturnScale(2, gamma=0.9)
+    restored.load(scale.state())
+    assert restored.state() == scale.state()
 
 
 # ---- frame windows and reward components ----------------------------------------------------

@@ -182,8 +182,6 @@ class HcrmpDrivingEnv(gym.Env):
         self._prev_accel = ego.accel
         rewards = components(collided=collided, off_road=not on_road, success=success, risk=frame["risk"],
                              progress=ego.x - prev.x, speed_limit=self.spec_.speed_limit, dt=STEP_LENGTH,
-                             lane_offset=lane_pos.offset / (0.5 * lane_pos.width),
-                             heading_error=wrap_angle(ego.heading - lane_pos.heading),
                              accel=ego.accel, jerk=jerk, lat_accel=ego.speed * ego.yaw_rate)
         reward = self.weights.combine(rewards)
         self._metrics.add(ego.speed, ego.accel, 0.5 * (prev.speed + ego.speed) * STEP_LENGTH)

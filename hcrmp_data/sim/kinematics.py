@@ -8,7 +8,7 @@ clipped to [0, max_speed]: no reversing.
 
 Why a share of the available angle: at 20 m/s grip allows 0.034 rad, 7% of ``max_steer``. Were the
 command a share of ``max_steer``, every command beyond +-0.07 would steer as hard as grip allows, and
-a policy would have to act within that sliver of its range to hold a lane (docs/rl.md, "Learning").
+a policy would have to act within that sliver of its range to hold a lane (docs/rl.md, "Learning to drive").
 """
 
 from __future__ import annotations

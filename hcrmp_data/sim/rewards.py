@@ -6,12 +6,9 @@ an error, never a silent zero). Components per 0.1 s step:
 
     safety      -10 on collision or leaving the road (terminal), else -0.1 * risk, where
                 risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane
-                or, where the ego's lane ends (merging's acceleration lane), for that end: the larger
-    efficiency  0.1 * progress along the road / (speed limit * dt), in [-0.1, 0.1], times the lane
-                factor, minus a time cost of 0.02 (zero at a fifth of the speed limit); +1 on success.
-                Lane factor (VLM-RL's and CARLA agents' centering and heading terms): centering
-                1 - 0.5 * min(1, |offset| / (w / 2))^2 (1 on the lane centre, 0.5 at its edge) times
-                heading max(0, 1 - |heading error| / (pi / 4)).
+                or, where the ego's lane ends (merging's acceleration lane), for that end, whichever is larger
+    efficiency  0.1 * progress along the road / (speed limit * dt), in [-0.1, 0.1], minus a time cost
+                of 0.02 (zero at a fifth of the speed limit); +1 on success
     comfort     -0.01 * min(1, (a_long / 3)^2 + (jerk / 10)^2 + (a_lat / 3)^2), units m/s^2 and m/s^3
 
 The scales are chosen so that each term ranks behaviours the way a driver would:
@@ -21,10 +18,7 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
 * Comfort is at most a tenth of the best efficiency reward. A stochastic policy's throttle noise makes
   jerk, which saturates the comfort term; at the efficiency term's own size it made every driving step
   cost about what it earned, while a car standing still pays nothing (no acceleration, no jerk), and
-  standing still became the optimum (docs/rl.md, "Learning").
-* The lane factor pays progress in full only near a lane centre and along the lane, a signal on
-  every step, long before the terminal penalty of leaving the road; at a lane's edge it still pays
-  half, so a lane change costs a little progress, never more than it gains.
+  standing still became the optimum (docs/rl.md, "Learning to drive").
 * Time costs: without the time cost a car standing still until the time limit pays nothing, and under
   a noisy policy that beats driving, which risks the terminal penalty. With it standing still costs
   0.02 per step, at most 0.02 / (1 - gamma) = 2 discounted at gamma 0.99: still far less than a crash,
@@ -33,7 +27,6 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -80,20 +73,11 @@ class RewardWeights:
 DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)
 
 
-def lane_factor(lane_offset: float, heading_error: float) -> float:
-    """Share of the progress reward paid at ``lane_offset`` (in half lane widths) and ``heading_error`` (rad)."""
-    centering = 1.0 - 0.5 * min(1.0, abs(lane_offset)) ** 2
-    heading = max(0.0, 1.0 - abs(heading_error) / (math.pi / 4))
-    return centering * heading
-
-
 def components(*, collided: bool, off_road: bool, success: bool, risk: float, progress: float,
-               speed_limit: float, dt: float, lane_offset: float, heading_error: float, accel: float, jerk: float,
-               lat_accel: float) -> dict[str, float]:
+               speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
     """The three reward components of one step (see module docstring for the definitions)."""
     safety = -TERMINAL_PENALTY if (collided or off_road) else -0.1 * risk
-    speed = max(-0.1, min(0.1, 0.1 * progress / (speed_limit * dt)))
-    efficiency = speed * lane_factor(lane_offset, heading_error) - TIME_COST + (1.0 if success else 0.0)
+    efficiency = max(-0.1, min(0.1, 0.1 * progress / (speed_limit * dt))) - TIME_COST + (1.0 if success else 0.0)
     effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
     comfort = -COMFORT_SCALE * min(1.0, effort)
     return {"safety": safety, "efficiency": efficiency, "comfort": comfort}

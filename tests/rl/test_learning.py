@@ -1,11 +1,12 @@
 """Learning is a behaviour: a short ppo run on an easy cell must drive better at its end than at its start.
 
-One run of 12 updates (12,288 env steps, one env, about a minute on one core) on overtaking at low
-density, read from the checkpoint's curve table. At the start almost every episode ends off the
-road within a few seconds; by its end fewer do and the mean return has risen. Measured here: mean
-return -9.70 over the first two updates, -8.70 over the last three. The learner and reward this
-version replaced gave -11.92 and -12.04 on the same run (no improvement: the assertion on the
-return fails on it).
+One run of 24 updates with the shared defaults (4 envs x 256 steps: 24,576 env steps, about a minute
+and a half on the 2-core machine) on overtaking at low density, read from the checkpoint's curve
+table. Measured here (seed 0): over the first 4 updates 86% of the episodes leave the road and the
+mean return is -9.2; over the last 8 none leaves the road and the return is -6.6 (the policy keeps
+its lane; passing the truck comes later, by about 60k steps: benchmarks/learn). The learner and
+reward this version replaced gave, on the same run, 89% off the road at the start, still 53% over
+the last 8 updates, and a return that fell from -11.8 to -15.6: both assertions below fail on it.
 """
 
 from __future__ import annotations
@@ -19,12 +20,11 @@ from hcrmp_data.rl.stage import train_checkpoint
 
 
 def test_a_short_ppo_run_learns_to_stay_on_the_road(tmp_path: Path) -> None:
-    config = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=12 * 1024, seed=0,
-                         ppo={"n_envs": 1, "n_steps": 1024})
+    config = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=24 * 1024, seed=0)
     result = train_checkpoint(tmp_path, config)
     curve = result.artifact.table("curve").to_pydict()
     off_road, returns = np.array(curve["share_off_road"]), np.array(curve["mean_return"])
-    start, end = slice(0, 2), slice(-3, None)
-    assert np.nanmean(off_road[start]) > 0.8, off_road  # the starting policy leaves the road
-    assert np.nanmean(off_road[end]) < 0.5, off_road
-    assert np.nanmean(returns[end]) > np.nanmean(returns[start]) + 0.5, returns
+    start, end = slice(0, 4), slice(-8, None)
+    assert np.nanmean(off_road[start]) > 0.7, off_road  # the starting policy leaves the road
+    assert np.nanmean(off_road[end]) < 0.2, off_road
+    assert np.nanmean(returns[end]) > np.nanmean(returns[start]) + 1.5, returns

@@ -177,11 +177,19 @@ def resolved_ppo(method: str, scenario: str, density: str, steps: int) -> Any:
     return resolve_ppo(train_config(method, scenario, density, steps), get_method(method))
 
 
+def _with_parent(target: Any, *args: Any) -> None:
+    """``target(*args)`` in a process that ends when the benchmark does (``hcrmp_data.workers``)."""
+    from hcrmp_data.workers import exit_with_parent
+
+    exit_with_parent()
+    target(*args)
+
+
 def spawn(target: Any, *args: Any) -> dict[str, Any]:
     """``target(*args, queue)`` in a fresh spawned process; its one result (a crash is an error here)."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=target, args=(*args, queue))
+    proc = ctx.Process(target=_with_parent, args=(target, *args, queue))
     proc.start()
     while True:
         try:

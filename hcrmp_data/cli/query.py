@@ -23,8 +23,15 @@ Views (each with an `artifact` column):
 @click.command("query", help=f"""Run one read-only SQL query (DuckDB) over every artifact under the root.
 
 \b
-Only SELECT/WITH/EXPLAIN/DESCRIBE/SHOW run; the session cannot read files outside the
-artifacts folder, install extensions or change its configuration.
+What the session enforces, whatever the SQL says:
+  - one statement: SELECT (also WITH, FROM, VALUES, DESCRIBE, SHOW, SUMMARIZE) or a plain
+    EXPLAIN of one; EXPLAIN ANALYZE, COPY, ATTACH, INSTALL/LOAD, SET/RESET, PRAGMA, CALL,
+    CREATE/INSERT/UPDATE/DELETE and every other kind are refused
+  - the database is opened read-only and the only files it can read are the Parquet files
+    behind the views; it writes no file but its own spill files, loads no extension and
+    cannot change its settings
+  - at most 2GB of memory (then up to 4GB spilled to a private folder under HOME/cache,
+    removed afterwards), 2 threads, and --timeout seconds of wall time
 \b
 Examples:
   hcrmp-data query "SELECT scenario, avg(hallucinated::INT) AS rate FROM hints GROUP BY 1"
@@ -34,14 +41,18 @@ Examples:
 @click.argument("sql")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as one JSON list of objects.")
 @click.option("--csv", "as_csv", is_flag=True, help="Print CSV with a header row.")
+# The limits above and this default are duckdb_views' constants, written out so --help stays instant;
+# tests/cli/test_query_cli.py pins them to those constants.
+@click.option("--timeout", "timeout_s", type=float, default=60.0, show_default=True,
+              metavar="SECONDS", help="Stop the query once it has run this long.")
 @click.pass_obj
-def query_cmd(ctx: Context, sql: str, as_json: bool, as_csv: bool) -> None:
+def query_cmd(ctx: Context, sql: str, as_json: bool, as_csv: bool, timeout_s: float) -> None:
     from hcrmp_data.errors import HcrmpError
     from hcrmp_data.store.duckdb_views import run_query
 
     if as_json and as_csv:
         raise HcrmpError("--json and --csv: choose one output format")
-    result = run_query(sql, ctx.home)
+    result = run_query(sql, ctx.home, timeout_s=timeout_s)
     if as_json:
         emit_json([dict(zip(result.columns, (_plain(v) for v in row), strict=True)) for row in result.rows])
     elif as_csv:

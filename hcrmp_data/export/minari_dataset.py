@@ -381,13 +381,11 @@ class _ReplayJob:
 def _replay_finals(home: Path, rollout_id: str, scenario: str, density: str,
                    episodes: list[_Episode]) -> list[np.ndarray]:
     """s_N of every episode, from a spawned worker (libsumo stays out of this process)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
     from hcrmp_data.paths import logs_dir
+    from hcrmp_data.workers import spawn_pool
 
     job = _ReplayJob(scenario, density, str(logs_dir(home)), episodes)
-    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+    with spawn_pool(1) as pool:
         finals, problems = pool.submit(replay_episodes, job).result()
     if problems:
         episode, problem = next(iter(problems.items()))

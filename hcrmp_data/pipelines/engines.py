@@ -9,12 +9,12 @@ keeps the one-simulation-per-process rule itself: training and evaluation spawn 
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
-from multiprocessing import get_context
 from typing import Any, Protocol
 
 from hcrmp_data.errors import ConfigError, HcrmpError
+from hcrmp_data.workers import spawn_pool
 
 ENGINES = ("local", "ray")
 
@@ -52,7 +52,7 @@ class PoolEngine:
     inline = False
 
     def __init__(self, jobs: int) -> None:
-        self._pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+        self._pool = spawn_pool(jobs)
 
     def submit(self, fn: Callable[..., Any], *args: Any, cpus: int = 1) -> Future[Any]:
         return self._pool.submit(fn, *args)

@@ -25,6 +25,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
+from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -35,6 +36,7 @@ from hcrmp_data.errors import ConfigError
 from hcrmp_data.rl.config import DEFAULT_PPO, SCENARIOS, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import get_method
 from hcrmp_data.sim.metrics import METRIC_NAMES
+from hcrmp_data.workers import exit_with_parent
 
 BENCH_DENSITIES = ("low", "medium", "high")  # a benchmark cell has one density (no mixed)
 ALL_CELLS: tuple[tuple[str, str], ...] = tuple((s, d) for s in SCENARIOS for d in BENCH_DENSITIES)
@@ -310,7 +312,8 @@ def train_and_evaluate(home: str | Path, config: LearnBenchConfig, runs: Sequenc
     if engine.inline:
         sink: Any = _DirectSink(advance)
     else:
-        manager = get_context("spawn").Manager()
+        manager = SyncManager(ctx=get_context("spawn"))
+        manager.start(exit_with_parent)
         sink = manager.Queue()
 
     def drain() -> None:

@@ -291,10 +291,12 @@ def equal_fallback_rows(table: pa.Table) -> pa.Table:
 
 
 def make_learner_env(spec: EnvSpec) -> gym.Env:
-    """Build the wrapped env in the calling (worker) process."""
+    """Build the wrapped env in the calling (worker) process, which then ends with its parent."""
     from hcrmp_data.rollout.worker import pin_env_threads
     from hcrmp_data.sim import make_env
+    from hcrmp_data.workers import exit_with_parent
 
+    exit_with_parent()
     pin_env_threads(1)
     density = spec.density if spec.density != "mixed" else "medium"
     kwargs: dict[str, Any] = {"max_agents": spec.max_agents}

@@ -32,7 +32,6 @@ import math
 import shutil
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -46,6 +45,7 @@ from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import COMPONENTS, Method, get_method
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.store.result import StageResult
+from hcrmp_data.workers import exit_with_parent, spawn_pool
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -287,6 +287,7 @@ def _run_training(ppo: PPOConfig, specs: Sequence[Any], method_name: str, semant
 
 def _child_main(args: tuple[Any, ...], queue: Any) -> None:
     """The spawned learner process of a one-env run: the env lives here, libsumo never in the parent."""
+    exit_with_parent()
     try:
         _run_training(*args, in_process=True, report=lambda row, shares: queue.put(("update", row, shares)))
         queue.put(("done", None, None))
@@ -706,7 +707,7 @@ def _run_episodes(ckpts: Sequence[_Checkpoint], scenario: str, seeds: Sequence[t
                        max_agents=int(cfg["max_agents"]))
         meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
         tasks += [(str(ck.artifact.path), spec, jobs[i::per_ckpt], meta) for i in range(per_ckpt)]
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=get_context("spawn")) as pool:
+    with spawn_pool(min(workers, len(tasks))) as pool:
         results = list(pool.map(_episodes_worker, *zip(*tasks, strict=True)))
     episodes = sorted((e for r in results for e in r[0]), key=lambda e: (e["checkpoint"], e["episode"]))
     steps = sorted((s for r in results for s in r[1]), key=lambda s: (s["checkpoint"], s["episode"], s["step"]))

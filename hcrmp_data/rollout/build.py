@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,6 +11,7 @@ from hcrmp_data.errors import ConfigError
 from hcrmp_data.rollout.config import POLICIES, RolloutConfig
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.store.result import StageResult
+from hcrmp_data.workers import spawn_pool
 
 if TYPE_CHECKING:
     pass
@@ -81,7 +80,7 @@ def build_rollout(home: str | Path, config: RolloutConfig,
                            config.seed, kind, ckpt_path, config.hint_period, str(logs_dir(home)), TEMPLATE_VERSION)
                 for chunk in chunks]
         results = []
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=mp.get_context("spawn")) as pool:
+        with spawn_pool(n_workers) as pool:
             for result in pool.map(run_job, jobs):
                 results.append(result)
                 if progress:

@@ -15,20 +15,19 @@ nothing else (no observation, reward or lane shadow).
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.sim.scenarios import SCENARIOS
+from hcrmp_data.workers import spawn_pool
 
 WARM_UP_SEED = 999_999_937
 
 
 def _in_fresh_process(fn, *args):  # noqa: ANN001, ANN202
-    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+    with spawn_pool(1) as pool:
         return pool.submit(fn, *args).result()
 
 

@@ -7,9 +7,8 @@ same for every cell and every policy, so tables of different policies are paired
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from hcrmp_data.errors import ConfigError
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.sim.metrics import METRIC_NAMES, aggregate
 from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS, check_names
+from hcrmp_data.workers import spawn_pool
 
 POLICIES = ("scripted", "random")
 
@@ -95,7 +95,7 @@ def drive(scenarios: list[str], densities: list[str], episodes: int, seed: int, 
             check_names(s, d)
             cells.append(DriveCell(s, d, episodes, seed, policy, str(log_dir)))
     results: dict[tuple[str, str], dict] = {}
-    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(cells))), mp_context=mp.get_context("spawn")) as pool:
+    with spawn_pool(max(1, min(workers, len(cells)))) as pool:
         futures = {pool.submit(run_cell, c): c for c in cells}
         for fut in as_completed(futures):
             cell = futures[fut]

@@ -15,16 +15,16 @@ are paired with the checkpoints' episode by episode. Each task runs in a spawned
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.workers import spawn_pool
 
 REFERENCE_POLICIES = ("scripted", "zero", "brake")
 ZERO_ACTION = (0.0, 0.0)  # no throttle, no brake, straight wheel
@@ -123,7 +123,7 @@ def run_references(tasks: Sequence[ReferenceTask], workers: int = 2,
     if not tasks:
         return []
     results: list[dict[str, Any] | None] = [None] * len(tasks)
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn")) as pool:
+    with spawn_pool(min(workers, len(tasks))) as pool:
         futures = {pool.submit(run_reference_task, task): i for i, task in enumerate(tasks)}
         for future in as_completed(futures):
             i = futures[future]

@@ -33,6 +33,9 @@ def make_env(scenario: str, density: str = "medium", **kwargs: Any) -> gym.Env:
 
 
 def _make_in_worker(scenario: str, density: str, kwargs: dict[str, Any]) -> gym.Env:
+    from hcrmp_data.workers import exit_with_parent
+
+    exit_with_parent()
     return make_env(scenario, density, **kwargs)
 
 

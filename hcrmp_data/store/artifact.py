@@ -25,11 +25,19 @@ MANIFEST_NAME = "manifest.json"
 PRUNED_NAME = "pruned.json"  # files a shipped copy leaves out, and why (hcrmp_data.store.prune)
 MANIFEST_VERSION = 1
 REQUIRED_FIELDS = ("manifest_version", "id", "kind", "format_version", "impl_version", "config", "inputs")
+STORE_FILES = (MANIFEST_NAME, PRUNED_NAME)  # written by the store, never listed as artifact files
+
+
+def _refuse_link(file: Path) -> None:
+    """The store's own files are read only as plain files: a link could point anywhere."""
+    if file.is_symlink():
+        raise HcrmpError(f"{file}: is a symbolic link; the store reads its own files only as plain files")
 
 
 def read_manifest(path: Path) -> dict[str, Any]:
     """Load and sanity-check ``path/manifest.json``; HcrmpError says what is wrong and where."""
     file = Path(path) / MANIFEST_NAME
+    _refuse_link(file)
     try:
         text = file.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
@@ -54,9 +62,55 @@ def read_manifest(path: Path) -> dict[str, Any]:
     return manifest
 
 
+def entry_problem(root: Path, rel: object) -> str | None:
+    """Why the manifest or pruned.json entry ``rel`` does not name a file inside ``root``, or None.
+
+    Manifests travel (``merge``, the shipped ``checkpoints/``), so an entry is a claim to check before
+    it becomes a path: no reader, ``verify`` or ``prune`` may follow one out of the artifact folder.
+    """
+    if not isinstance(rel, str) or not rel:
+        return "is not a non-empty string"
+    if rel.startswith("/"):
+        return "is an absolute path"
+    parts = rel.split("/")
+    if ".." in parts:
+        return "has a '..' component"
+    if "\x00" in rel or any(p in ("", ".") for p in parts):
+        return "is not a plain relative path (empty or '.' parts, or a NUL byte)"
+    if rel in STORE_FILES:
+        return "names a file the store itself writes"
+    root = Path(root)
+    path = root
+    for part in parts:
+        path = path / part
+        if path.is_symlink():
+            return f"goes through the symbolic link {path.relative_to(root).as_posix()!r}"
+    # The checks above name the usual ways out; this is the rule itself.
+    if not path.resolve().is_relative_to(root.resolve()):
+        return "resolves outside the artifact folder"
+    return None
+
+
+def entry_path(root: Path, rel: str, artifact_id: str, source: str = MANIFEST_NAME) -> Path:
+    """``root / rel`` for an entry of ``source`` that stays inside the artifact folder ``root``.
+
+    Raises:
+        HcrmpError: naming the artifact and the entry, when it would leave the folder.
+    """
+    problem = entry_problem(root, rel)
+    if problem is not None:
+        raise HcrmpError(
+            f"artifact {artifact_id}: {source} entry {rel!r} {problem}; refusing to follow it (entries must be "
+            "relative paths inside the artifact folder): the artifact is damaged or not written by hcrmp-data, "
+            "so remove it or rebuild it in its home"
+        )
+    return Path(root) / rel
+
+
 def pruned_files(path: str | Path) -> dict[str, str]:
     """``{relpath: reason}`` of the files left out of the artifact at ``path`` (empty when it is whole)."""
     file = Path(path) / PRUNED_NAME
+    _refuse_link(file)
     if not file.is_file():
         return {}
     try:
@@ -66,6 +120,8 @@ def pruned_files(path: str | Path) -> dict[str, str]:
             raise TypeError("files is not an object of strings")
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise HcrmpError(f"{file}: malformed ({exc}); it must be {{\"files\": {{relpath: reason}}}}") from exc
+    for rel in files:
+        entry_path(Path(path), rel, Path(path).name, PRUNED_NAME)
     return dict(files)
 
 
@@ -186,14 +242,15 @@ class Artifact:
             raise HcrmpError(
                 f"artifact {self.id} has no file {relpath!r}; its files are: {', '.join(known) or 'none'}"
             )
-        return self.path / relpath
+        return entry_path(self.path, relpath, self.id)
 
     def table_paths(self, name: str) -> list[Path]:
         """The Parquet file(s) of one table, in order; HcrmpError when this copy was pruned of them."""
-        paths = [self.path / p for p in self._table_entry(name)["files"]]
+        files = self._table_entry(name)["files"]
+        paths = [entry_path(self.path, rel, self.id) for rel in files]
         if paths and not paths[0].is_file():
             pruned = pruned_files(self.path)
-            rel = paths[0].relative_to(self.path).as_posix()
+            rel = files[0]
             if rel in pruned:
                 raise HcrmpError(
                     f"artifact {self.id}: table {name!r} was left out of this copy ({pruned[rel]}); merge the "

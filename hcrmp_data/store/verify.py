@@ -13,6 +13,7 @@ each value within the locked run's own confidence interval (``metric-match`` / `
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,14 @@ from typing import Any
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.store import hashing
 from hcrmp_data.store import platform as _platform
-from hcrmp_data.store.artifact import MANIFEST_NAME, PRUNED_NAME, looks_like_id, pruned_files, read_manifest
+from hcrmp_data.store.artifact import (
+    MANIFEST_NAME,
+    PRUNED_NAME,
+    entry_problem,
+    looks_like_id,
+    pruned_files,
+    read_manifest,
+)
 from hcrmp_data.store.ids import id_from_manifest, is_artifact_id
 from hcrmp_data.store.store import TMP_DIR, Store
 
@@ -146,6 +154,10 @@ def check_artifact(
     """Verify one artifact directory; ``find_input`` maps an input id to its directory or None."""
     path = Path(path)
     check = ArtifactCheck(id=path.name, path=path)
+    if path.is_symlink():
+        check.problems.append(Problem(None, f"the artifact folder is a symbolic link (to {os.readlink(path)}); "
+                                            "an artifact is a plain folder of plain files"))
+        return check
     try:
         manifest = read_manifest(path)
     except HcrmpError as exc:
@@ -195,6 +207,11 @@ def check_artifact(
             check.problems.append(Problem(MANIFEST_NAME, f"malformed file entry {entry!r}"))
             continue
         recorded[rel] = want
+        unsafe = entry_problem(path, rel)
+        if unsafe is not None:
+            check.problems.append(Problem(rel, f"manifest entry {unsafe}: not followed (entries must be relative "
+                                               "paths inside the artifact folder)"))
+            continue
         file = path / rel
         if not file.is_file():
             if rel in pruned:
@@ -216,9 +233,12 @@ def check_artifact(
         if got != want:
             check.problems.append(Problem(rel, f"content hash differs from the manifest ({got} != {want})"))
     check.files = recorded
-    for file in sorted(p for p in path.rglob("*") if p.is_file()):
+    for file in sorted(path.rglob("*")):  # rglob lists symbolic links but never descends into them
         rel = file.relative_to(path).as_posix()
-        if rel not in (MANIFEST_NAME, PRUNED_NAME) and rel not in recorded:
+        if file.is_symlink():
+            check.problems.append(Problem(rel, f"is a symbolic link (to {os.readlink(file)}); an artifact holds "
+                                               "plain files only, and verify follows no link"))
+        elif file.is_file() and rel not in (MANIFEST_NAME, PRUNED_NAME) and rel not in recorded:
             check.problems.append(Problem(rel, "file is not in the manifest"))
     if recorded and hashing.combine_hashes(recorded) != check.content_hash:
         check.problems.append(Problem(MANIFEST_NAME, "content_hash does not match the file hashes"))
@@ -249,14 +269,21 @@ def check_artifact(
 
 
 def _scan(root: Path) -> list[Path]:
-    """Artifact directories under ``root`` (any depth), skipping the store's temp area."""
-    found = []
-    for manifest in sorted(root.rglob(MANIFEST_NAME)):
-        rel = manifest.parent.relative_to(root).parts
+    """Artifact directories under ``root`` (any depth), skipping the store's temp area.
+
+    A link to a folder holding a manifest counts too (``Store.list`` sees one), so verify fails it
+    rather than passing over it: rglob never descends into links.
+    """
+    found = set()
+    for path in root.rglob("*"):
+        rel = path.relative_to(root).parts
         if TMP_DIR in rel or any(p.startswith(".") for p in rel):
             continue
-        found.append(manifest.parent)
-    return found
+        if path.name == MANIFEST_NAME:
+            found.add(path.parent)
+        elif path.is_symlink() and (path / MANIFEST_NAME).is_file():
+            found.add(path)
+    return sorted(found)
 
 
 def _closure(start: Iterable[Path], find_input: Callable[[str], Path | None]) -> list[Path]:

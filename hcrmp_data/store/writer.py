@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 from hcrmp_data.config import canonical_json
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.store import hashing, platform
-from hcrmp_data.store.artifact import MANIFEST_NAME, MANIFEST_VERSION
+from hcrmp_data.store.artifact import MANIFEST_NAME, MANIFEST_VERSION, entry_path
 from hcrmp_data.store.ids import ArtifactSpec
 from hcrmp_data.store.schema import schema_for
 
@@ -119,7 +119,7 @@ class ArtifactWriter:
     def has_table(self, name: str) -> bool:
         """True when ``write_table(name, ...)`` completed, in this run or a killed one being resumed."""
         entry = self._tables.get(name)
-        return bool(entry) and all((self.dir / f).is_file() for f in entry["files"])
+        return bool(entry) and all(entry_path(self.dir, f, self.id, TABLES_SIDECAR).is_file() for f in entry["files"])
 
     def write_table(
         self,
@@ -268,7 +268,7 @@ class ArtifactWriter:
 
     def _remove_table_files(self, name: str) -> None:
         for relpath in (self._tables.pop(name, None) or {}).get("files", []):
-            (self.dir / relpath).unlink(missing_ok=True)
+            entry_path(self.dir, relpath, self.id, TABLES_SIDECAR).unlink(missing_ok=True)
         single = self.dir / f"{name}.parquet"
         single.unlink(missing_ok=True)
         parts = self.dir / name
@@ -283,6 +283,11 @@ class ArtifactWriter:
             rel = path.relative_to(self.dir)
             if any(p.startswith(".") for p in rel.parts) or rel.as_posix() == MANIFEST_NAME:
                 continue
+            if path.is_symlink():
+                raise HcrmpError(
+                    f"artifact {self.id}: {rel.as_posix()} is a symbolic link; write the file itself (an artifact "
+                    "holds plain files only: verify and merge refuse links)"
+                )
             if path.is_file() and path.name.endswith(PARTIAL_SUFFIX):
                 path.unlink()
                 continue
@@ -314,7 +319,7 @@ class ArtifactWriter:
             tables[name] = {
                 "files": meta["files"],
                 "rows": sum(by_path[f]["rows"] for f in meta["files"]),
-                "columns": _columns(self.dir / meta["files"][0]),
+                "columns": _columns(entry_path(self.dir, meta["files"][0], self.id, TABLES_SIDECAR)),
                 "sort_by": meta["sort_by"],
                 "row_group_size": meta["row_group_size"],
             }

@@ -46,6 +46,17 @@ def test_help_lists_the_views() -> None:
         assert f"  {view}" in text
 
 
+def test_help_states_the_enforced_limits() -> None:
+    from hcrmp_data.cli.query import query_cmd
+    from hcrmp_data.store.duckdb_views import DEFAULT_TIMEOUT_S, MEMORY_LIMIT, TEMP_LIMIT, THREADS
+
+    text = CliRunner().invoke(cli, ["query", "--help"]).output
+    assert f"at most {MEMORY_LIMIT} of memory" in text and f"up to {TEMP_LIMIT} spilled" in text
+    assert f"{THREADS} threads" in text and "EXPLAIN ANALYZE" in text and "--timeout" in text
+    [timeout] = [p for p in query_cmd.params if p.name == "timeout_s"]
+    assert timeout.default == DEFAULT_TIMEOUT_S
+
+
 def test_select_json_csv_and_text(home) -> None:  # noqa: ANN001
     out = _run(home, "SELECT scenario, count(*) AS n, avg(hallucinated::INT) AS rate FROM hints "
                      "GROUP BY scenario ORDER BY scenario", "--json")

@@ -104,3 +104,15 @@ def test_merge_copies_a_pruned_artifact_and_a_whole_copy_fills_it_in(tmp_path: P
     check = _checks(user)[path.name]
     assert check.ok and not any("pruned" in w for w in check.warnings)
     assert merge_stores(user, [shipped.home]).same == [path.name]  # a pruned source never replaces a whole copy
+
+
+def test_one_merge_offered_a_pruned_and_a_whole_copy_takes_the_whole_one(tmp_path: Path) -> None:
+    whole, shipped, user = Store(tmp_path / "whole"), Store(tmp_path / "shipped"), Store(tmp_path / "user")
+    path = _build(whole)
+    merge_stores(shipped, [whole.home])
+    prune(shipped.path_for(path.name), {"state/optimizer.bin": "resume-only state"})
+
+    report = merge_stores(user, [shipped.home, whole.home])
+    assert report.copied == [path.name] and not report.filled and not report.same
+    assert (user.path_for(path.name) / "state/optimizer.bin").read_bytes() == b"\x01" * 4096
+    assert not (user.path_for(path.name) / PRUNED_NAME).exists()

@@ -1,6 +1,7 @@
 """The ``hcrmp-data`` command line: a thin layer over the library.
 
-Each area registers its commands from its own module (``cli/sim.py``, ``cli/store.py``, ...).
+Each area registers its commands from its own module (``cli/sim.py``, ``cli/store.py``, ...);
+the ``bench`` group is ``cli/bench.py``'s, and the areas add their benchmarks to it.
 Commands parse arguments, call library functions and print; errors raised as ``HcrmpError``
 become one line on stderr and exit status 1.
 """
@@ -12,6 +13,7 @@ import sys
 import click
 
 from hcrmp_data import __version__
+from hcrmp_data.cli import bench as bench_commands
 from hcrmp_data.cli import bench_learn as bench_learn_commands
 from hcrmp_data.cli import export as export_commands
 from hcrmp_data.cli import hints as hints_commands
@@ -48,8 +50,8 @@ def cli(ctx: click.Context, home: str | None) -> None:
     ctx.obj = Context(home=resolve_home(home))
 
 
-for module in (sim_commands, bench_learn_commands, store_commands, kb_commands, rollout_commands, hints_commands,
-               query_commands, export_commands, train_commands, repro_commands):
+for module in (bench_commands, sim_commands, bench_learn_commands, store_commands, kb_commands, rollout_commands,
+               hints_commands, query_commands, export_commands, train_commands, repro_commands):
     module.register(cli)
 
 

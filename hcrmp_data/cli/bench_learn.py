@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from hcrmp_data.cli._common import Context, emit_json, json_option
+from hcrmp_data.cli.bench import bench_group
 
 
 class _Bars:
@@ -117,9 +118,5 @@ def bench_learn_cmd(ctx: Context, methods: tuple[str, ...], cells: tuple[str, ..
 
 
 def register(group: click.Group) -> None:
-    """Add ``bench learn`` to the ``bench`` group (created if absent)."""
-    bench = group.commands.get("bench")
-    if not isinstance(bench, click.Group):
-        bench = click.Group("bench", help="Benchmarks, each against a baseline measured in the same run.")
-        group.add_command(bench)
-    bench.add_command(bench_learn_cmd)
+    """Add ``bench learn`` to the ``bench`` group (``cli/bench.py`` adds that group to ``group``)."""
+    bench_group.add_command(bench_learn_cmd)

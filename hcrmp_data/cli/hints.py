@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_artifact, emit_json, json_option
+from hcrmp_data.cli.bench import bench_group
 from hcrmp_data.hints.config import HintsConfig
 
 
@@ -119,12 +120,8 @@ def bench_hints_cmd(conditions: int, requests_: int, delay_ms: float, as_json: b
 
 
 def register(group: click.Group) -> None:
-    """Add ``gen-hints``, and ``bench hints`` / ``bench scm`` to the ``bench`` group (created if absent)."""
+    """Add ``gen-hints`` to the top-level group, and ``bench hints`` / ``bench scm`` to the ``bench`` group."""
     group.add_command(gen_hints_cmd)
-    bench = group.commands.get("bench")
-    if not isinstance(bench, click.Group):
-        bench = click.Group("bench", help="Benchmarks of the hot paths, each against a same-run baseline.")
-        group.add_command(bench)
-    bench.add_command(bench_hints_cmd)
-    bench.add_command(bench_scm_cmd)
+    bench_group.add_command(bench_hints_cmd)
+    bench_group.add_command(bench_scm_cmd)
 

@@ -5,15 +5,13 @@ from __future__ import annotations
 import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_artifact, json_option
+from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.rollout.config import RolloutConfig
-
-SCENARIO_NAMES = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITY_NAMES = ("low", "medium", "high")
 
 
 @click.command("rollout")
-@click.option("--scenario", type=click.Choice(SCENARIO_NAMES), default=None, help="Driving condition.")
-@click.option("--density", type=click.Choice(DENSITY_NAMES), default=None, help="Traffic density.")
+@click.option("--scenario", type=click.Choice(SCENARIOS), default=None, help="Driving condition.")
+@click.option("--density", type=click.Choice(DENSITIES), default=None, help="Traffic density.")
 @click.option("--episodes", type=click.IntRange(min=1), default=None, help="Number of episodes.")
 @click.option("--seed", type=int, default=None, help="Run seed; episode seeds derive from it.")
 @click.option("--policy", default=None, metavar="scripted|random|CHECKPOINT",

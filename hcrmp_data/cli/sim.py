@@ -5,19 +5,18 @@ from __future__ import annotations
 import click
 
 from hcrmp_data.cli._common import Context, emit_json, json_option
+from hcrmp_data.cli.bench import bench_group
+from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.paths import logs_dir
-
-SCENARIO_NAMES = ("all", "overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITY_NAMES = ("all", "low", "medium", "high")
 
 
 @click.command("drive")
 @click.option("--policy", type=click.Choice(["scripted", "random"]), default="scripted", show_default=True,
               help="scripted: IDM + MOBIL-like lane changes; random: uniform actions.")
 @click.option("--scenario", "scenarios", multiple=True, default=("all",), show_default=True,
-              type=click.Choice(SCENARIO_NAMES), help="Driving condition (repeatable).")
+              type=click.Choice(("all", *SCENARIOS)), help="Driving condition (repeatable).")
 @click.option("--density", "densities", multiple=True, default=("all",), show_default=True,
-              type=click.Choice(DENSITY_NAMES), help="Traffic density (repeatable).")
+              type=click.Choice(("all", *DENSITIES)), help="Traffic density (repeatable).")
 @click.option("--episodes", default=10, show_default=True, type=click.IntRange(min=1), help="Episodes per cell.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Run seed; episode seeds derive from it.")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(min=1),
@@ -36,7 +35,6 @@ def drive_cmd(ctx: Context, policy: str, scenarios: tuple[str, ...], densities: 
     from tqdm import tqdm
 
     from hcrmp_data.sim.drive import drive, expand, format_table
-    from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS
 
     scen = expand(scenarios, SCENARIOS, "scenario")
     dens = expand(densities, DENSITIES, "density")
@@ -49,13 +47,8 @@ def drive_cmd(ctx: Context, policy: str, scenarios: tuple[str, ...], densities: 
         click.echo(format_table(rows))
 
 
-@click.group("bench")
-def bench_group() -> None:
-    """Benchmarks, each against a baseline measured in the same run (learn: beside scripted and trivial policies)."""
-
-
-@bench_group.command("env")
-@click.option("--density", default="medium", show_default=True, type=click.Choice(DENSITY_NAMES[1:]))
+@click.command("env")
+@click.option("--density", default="medium", show_default=True, type=click.Choice(DENSITIES))
 @click.option("--episodes", default=3, show_default=True, type=click.IntRange(min=1),
               help="Episodes per scenario (resets are included in the timing).")
 @click.option("--seed", default=0, show_default=True, type=int)
@@ -87,9 +80,6 @@ def bench_env_cmd(ctx: Context, density: str, episodes: int, seed: int, rounds: 
 
 
 def register(group: click.Group) -> None:
-    """Add this area's commands to the top-level group."""
+    """Add ``drive`` to the top-level group, and ``bench env`` to the ``bench`` group."""
     group.add_command(drive_cmd)
-    if "bench" in group.commands:
-        group.commands["bench"].add_command(bench_env_cmd)  # type: ignore[attr-defined]
-    else:
-        group.add_command(bench_group)
+    bench_group.add_command(bench_env_cmd)

@@ -8,7 +8,8 @@ from typing import Any
 import click
 
 from hcrmp_data.cli._common import Context, config_options, emit_json, json_option
-from hcrmp_data.rl.config import DENSITIES, SCENARIOS, EvalConfig, TrainConfig
+from hcrmp_data.names import DENSITY_CHOICES, SCENARIOS
+from hcrmp_data.rl.config import EvalConfig, TrainConfig
 
 METHOD_NAMES = ("ppo", "mc-ppo", "hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "llm-reward", "vlm-reward",
                 "curriculum-ppo")
@@ -24,7 +25,7 @@ def _artifact_document(result: Any, **extra: Any) -> dict[str, Any]:
 @click.option("--method", default=None, metavar="METHOD",
               help=f"One of: {', '.join(METHOD_NAMES)} (docs/rl.md maps them to the paper's rows).")
 @click.option("--scenario", type=click.Choice(SCENARIOS), default=None, help="Driving condition.")
-@click.option("--density", type=click.Choice(DENSITIES), default=None,
+@click.option("--density", type=click.Choice(DENSITY_CHOICES), default=None,
               help="Traffic density; mixed draws one per episode (curriculum-ppo follows its schedule).")
 @click.option("--hints", default=None, metavar="HINTS_ID", help="Hints artifact replayed by the Semantic Cache.")
 @click.option("--steps", type=click.IntRange(min=1), default=None, help="Env steps over all envs.")
@@ -100,7 +101,7 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
               help="Checkpoint artifact (repeat: one per training seed, for the seed-level bootstrap).")
 @click.option("--episodes", type=click.IntRange(min=1), default=None, help="Episodes per checkpoint (20).")
 @click.option("--scenario", type=click.Choice(SCENARIOS), default=None, help="Default: the training scenario.")
-@click.option("--density", type=click.Choice(DENSITIES), default=None, help="Default: the training density.")
+@click.option("--density", type=click.Choice(DENSITY_CHOICES), default=None, help="Default: the training density.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, help="Worker processes (one SUMO each).")
 @click.option("--replay-hints", "replay_hints", multiple=True, metavar="TOPPED_UP_ID",
               help="A top-up (gen-hints --top-up) of a checkpoint's training hints: those checkpoints replay it "

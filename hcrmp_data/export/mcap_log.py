@@ -28,6 +28,7 @@ from typing import Any
 from hcrmp_data.export import foxglove as fx
 from hcrmp_data.export.episodes import EpisodeData, find_hints, load_episodes, open_rollout
 from hcrmp_data.export.lanes import scenario_lanes
+from hcrmp_data.names import COMPONENTS
 
 PROFILE = ""  # no ROS profile: plain JSON messages
 LIBRARY = "hcrmp-data export-mcap"
@@ -191,7 +192,7 @@ def _write_episode(put: Any, ep: EpisodeData, start: int, hints_id: str | None) 
 
 
 def _weights(row: dict[str, Any], prefix: str = "") -> dict[str, float]:
-    return {a: float(row[prefix + a]) for a in ("safety", "efficiency", "comfort") if row.get(prefix + a) is not None}
+    return {a: float(row[prefix + a]) for a in COMPONENTS if row.get(prefix + a) is not None}
 
 
 def _hint_message(ns: int, ep: EpisodeData, cond: dict[str, Any], hints_id: str) -> dict[str, Any]:

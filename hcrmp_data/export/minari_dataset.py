@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.export.episodes import open_rollout
+from hcrmp_data.names import COMPONENTS as REWARD_COMPONENTS
 
 if TYPE_CHECKING:
     import numpy as np
@@ -56,7 +57,6 @@ MINARI_DIR = "minari"  # HOME/exports/minari: the default Minari datasets folder
 DATA_FORMAT = "arrow"  # Minari's pyarrow storage (its hdf5 storage would need h5py)
 NAMESPACE = "hcrmp"
 FINAL_OBS = ("replay", "nan")
-REWARD_COMPONENTS = ("safety", "efficiency", "comfort")
 INSTALL_HINT = "install the minari extra: pip install 'hcrmp-data[minari]'"
 DATASETS_ENV = "MINARI_DATASETS_PATH"
 # The "same dataset" test: an existing dataset with these metadata values is this export.

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.priors import WeightPrior, combine_priors
+from hcrmp_data.names import COMPONENTS
 
 
 def anchor(raw: Mapping[str, float], priors: Sequence[WeightPrior]) -> dict[str, float]:
     """The anchored weights (sum one, within every bound of the combined prior)."""
     if not priors:
-        return {a: float(raw[a]) for a in ATTRIBUTES}
+        return {a: float(raw[a]) for a in COMPONENTS}
     return project(combine_priors(priors), raw)
 
 
@@ -28,7 +29,7 @@ def project(prior: WeightPrior, weights: Mapping[str, float]) -> dict[str, float
     in ``t`` with breakpoints ``v_i - hi_i`` and ``v_i - lo_i``: find the piece where the sum crosses
     one and solve that linear piece. Same answer as ``WeightPrior.project`` to ~1e-12 (a test pins it).
     """
-    v = [float(weights[a]) for a in ATTRIBUTES]
+    v = [float(weights[a]) for a in COMPONENTS]
     lo, hi = prior.lo, prior.hi
 
     def total(t: float) -> float:
@@ -48,10 +49,10 @@ def project(prior: WeightPrior, weights: Mapping[str, float]) -> dict[str, float
         if lo[i] - 1e-12 <= out[i] + residue <= hi[i] + 1e-12:
             out[i] = min(hi[i], max(lo[i], out[i] + residue))
             break
-    return dict(zip(ATTRIBUTES, out, strict=True))
+    return dict(zip(COMPONENTS, out, strict=True))
 
 
 def prior_centre(priors: Sequence[WeightPrior]) -> dict[str, float]:
     """The point of the combined prior closest to equal weights: what the rules alone suggest."""
-    equal = {a: 1.0 / len(ATTRIBUTES) for a in ATTRIBUTES}
+    equal = {a: 1.0 / len(COMPONENTS) for a in COMPONENTS}
     return combine_priors(priors).project(equal) if priors else equal

@@ -41,7 +41,7 @@ from hcrmp_data.hints.bank import BankConfig, NearestBank
 from hcrmp_data.hints.conditions import VECTOR_DIM, Condition, condition_from_obs, condition_vector
 from hcrmp_data.hints.encoding import OBJECT_DIM, SCENARIO_DIM
 from hcrmp_data.hints.prompts import TEMPLATE_VERSION
-from hcrmp_data.kb.priors import ATTRIBUTES
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.seeding import rng
 
 if TYPE_CHECKING:
@@ -113,7 +113,7 @@ def _load_table(hints: Any, home: str | os.PathLike[str] | None) -> tuple[pa.Tab
 
 
 def _samples(table: pa.Table) -> dict[str, list[_Sample]]:
-    cols = ["prompt_hash", "sample", "parsed", "scenario_vec", "object_vec", *ATTRIBUTES]
+    cols = ["prompt_hash", "sample", "parsed", "scenario_vec", "object_vec", *COMPONENTS]
     data = table.select(cols).sort_by([("prompt_hash", "ascending"), ("sample", "ascending")]).to_pydict()
     out: dict[str, list[_Sample]] = {}
     zero_s, zero_o = np.zeros(SCENARIO_DIM, np.float32), np.zeros(OBJECT_DIM, np.float32)
@@ -123,7 +123,7 @@ def _samples(table: pa.Table) -> dict[str, list[_Sample]]:
             int(data["sample"][i]), ok,
             np.asarray(data["scenario_vec"][i], np.float32) if ok else zero_s,
             np.asarray(data["object_vec"][i], np.float32) if ok else zero_o,
-            np.array([data[a][i] for a in ATTRIBUTES], np.float64) if ok else np.full(3, np.nan),
+            np.array([data[a][i] for a in COMPONENTS], np.float64) if ok else np.full(3, np.nan),
         ))
     return out
 
@@ -230,7 +230,7 @@ class SemanticCache:
                "outcome": hint.outcome, "sample": sample, "latency_ms": latency,
                "source_prompt_hash": hint.source_prompt_hash, "source_sample": hint.source_sample,
                "distance": hint.distance, "bank_size": len(self.bank),
-               **{a: float(w) for a, w in zip(ATTRIBUTES, hint.weights, strict=True)}}
+               **{a: float(w) for a, w in zip(COMPONENTS, hint.weights, strict=True)}}
         for key, value in row.items():
             self._log.setdefault(key, []).append(value)
 

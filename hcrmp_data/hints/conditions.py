@@ -33,9 +33,8 @@ import numpy as np
 
 from hcrmp_data.config import canonical_json, unknown_and_missing
 from hcrmp_data.errors import HcrmpError
+from hcrmp_data.names import DENSITIES, SCENARIOS
 
-SCENARIO_CLASSES: tuple[str, ...] = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITY_CLASSES: tuple[str, ...] = ("low", "medium", "high")
 OBJECT_CATEGORIES: tuple[str, ...] = (
     "front", "front_left", "left", "rear_left", "rear", "rear_right", "right", "front_right", "pedestrian",
 )
@@ -43,8 +42,8 @@ OBJECT_CATEGORIES: tuple[str, ...] = (
 
 THREAT_LEVELS = 4  # none, present, near, critical
 CONTEXT_FIELDS: tuple[tuple[str, int], ...] = (
-    ("scenario", len(SCENARIO_CLASSES)),
-    ("density", len(DENSITY_CLASSES)),
+    ("scenario", len(SCENARIOS)),
+    ("density", len(DENSITIES)),
     ("speed_limit", 3),
     ("ego_speed", 5),
     ("lane_end", 3),
@@ -130,11 +129,11 @@ class Condition:
 
     @property
     def scenario(self) -> str:
-        return SCENARIO_CLASSES[self["scenario"]]
+        return SCENARIOS[self["scenario"]]
 
     @property
     def density(self) -> str:
-        return DENSITY_CLASSES[self["density"]]
+        return DENSITIES[self["density"]]
 
     @property
     def threats(self) -> tuple[int, ...]:
@@ -195,10 +194,10 @@ def condition_from_obs(obs: np.ndarray, scenario: str, density: str, max_agents:
     Only visible agents count (the observation holds no others), so an occluded pedestrian is not
     part of the condition until the line of sight clears, as for a real perception stack.
     """
-    if scenario not in SCENARIO_CLASSES:
-        raise ConditionError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIO_CLASSES)}")
-    if density not in DENSITY_CLASSES:
-        raise ConditionError(f"unknown density {density!r}; choose one of {', '.join(DENSITY_CLASSES)}")
+    if scenario not in SCENARIOS:
+        raise ConditionError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    if density not in DENSITIES:
+        raise ConditionError(f"unknown density {density!r}; choose one of {', '.join(DENSITIES)}")
     o = np.asarray(obs["vector"] if isinstance(obs, dict) else obs, dtype=np.float64)
     if o.shape != (_N_HEAD + _AGENT_FEATURES * max_agents,):
         raise ConditionError(
@@ -238,8 +237,8 @@ def condition_from_obs(obs: np.ndarray, scenario: str, density: str, max_agents:
             level = 3 if side and gap < 1.0 else _threat(gap, closing)
         threats[idx] = max(threats[idx], level)
     fields = {
-        "scenario": SCENARIO_CLASSES.index(scenario),
-        "density": DENSITY_CLASSES.index(density),
+        "scenario": SCENARIOS.index(scenario),
+        "density": DENSITIES.index(density),
         "speed_limit": _bin(limit, (15.01, 23.01)),
         "ego_speed": _bin(speed / max(limit, 1.0), (0.25, 0.5, 0.75, 0.95)),
         "lane_end": lane_end,
@@ -254,7 +253,7 @@ def condition_from_obs(obs: np.ndarray, scenario: str, density: str, max_agents:
 # one-hot. Weights say how much a one-bin difference matters. The scenario class dominates: two
 # conditions of different scenarios are >= 3 * sqrt(2) = 4.24 apart, two of one scenario <= 3.57
 # (sqrt of the sum of the other weights squared), which lets the bank partition by scenario exactly.
-VECTOR_DIM = len(SCENARIO_CLASSES) + len(FIELDS) - 1
+VECTOR_DIM = len(SCENARIOS) + len(FIELDS) - 1
 _VECTOR_WEIGHTS = {"scenario": 3.0, "density": 1.0, "speed_limit": 0.5, "ego_speed": 1.0, "lane_end": 1.0,
                    "lane_pos": 0.5, "parked": 0.5}
 _OBJECT_WEIGHT = 1.0
@@ -280,7 +279,7 @@ def vectors_from_bins(bins: np.ndarray) -> np.ndarray:
     out[np.arange(n), scen] = _VECTOR_WEIGHTS["scenario"]
     for j, (name, size) in enumerate(FIELDS[1:], start=1):
         weight = _VECTOR_WEIGHTS.get(name, _OBJECT_WEIGHT)
-        out[:, len(SCENARIO_CLASSES) + j - 1] = weight * bins[:, j] / (size - 1)
+        out[:, len(SCENARIOS) + j - 1] = weight * bins[:, j] / (size - 1)
     return out
 
 

@@ -19,6 +19,7 @@ from hcrmp_data.errors import ConfigError, HcrmpError
 from hcrmp_data.hints.conditions import Condition
 from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.hints.prompts import TEMPLATE_VERSION
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.store.result import StageResult
 
 if TYPE_CHECKING:
@@ -89,7 +90,6 @@ def generate_rows(conditions: dict[str, Condition], retrieved: Sequence[_Retriev
     from hcrmp_data.hints.parse import parse_response
     from hcrmp_data.hints.prompts import PassageRef, render_prompt
     from hcrmp_data.hints.schemas import HINTS, arrow_schema
-    from hcrmp_data.kb.priors import ATTRIBUTES
     from hcrmp_data.seeding import derive_seed
 
     requests = []
@@ -122,8 +122,8 @@ def generate_rows(conditions: dict[str, Condition], retrieved: Sequence[_Retriev
                 "scenario_class": parsed.scenario_class if ok else None,
                 "scenario_vec": scenario_vector(parsed.scenario_class).tolist() if ok else None,
                 "object_vec": object_vector(parsed.agents).tolist() if ok else None,
-                **{f"raw_{a}": raw.get(a) for a in ATTRIBUTES},
-                **{a: anchored.get(a) for a in ATTRIBUTES},
+                **{f"raw_{a}": raw.get(a) for a in COMPONENTS},
+                **{a: anchored.get(a) for a in COMPONENTS},
                 "hallucinated": reply.hallucinated, "hallucination_kinds": list(reply.hallucination_kinds),
                 "latency_ms": reply.latency_ms, "prompt_tokens": reply.prompt_tokens,
                 "completion_tokens": reply.completion_tokens,

@@ -15,7 +15,7 @@ from typing import Any
 
 from hcrmp_data.hints.conditions import OBJECT_CATEGORIES
 from hcrmp_data.hints.prompts import CRITICALITY_LABELS, SCENARIO_LABELS
-from hcrmp_data.kb.priors import ATTRIBUTES
+from hcrmp_data.names import COMPONENTS
 
 SUM_TOLERANCE = 0.011  # 0.33 + 0.33 + 0.33 passes; parsed weights are then renormalised to sum one
 STATUSES: tuple[str, ...] = (
@@ -95,10 +95,10 @@ def parse_response(text: str | None) -> Parsed:
             return Parsed("bad_agents", f"criticality {level!r}"[:80])
         agents.append((direction.strip().lower(), level.strip().lower()))
     weights_raw = obj["weights"]
-    if not isinstance(weights_raw, dict) or any(a not in weights_raw for a in ATTRIBUTES):
+    if not isinstance(weights_raw, dict) or any(a not in weights_raw for a in COMPONENTS):
         return Parsed("bad_weights", "weights must hold safety, efficiency and comfort")
     weights = {}
-    for a in ATTRIBUTES:
+    for a in COMPONENTS:
         value = weights_raw[a]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             if isinstance(value, str) and value.strip().lower() in ("nan", "inf", "-inf", "infinity"):

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from hcrmp_data.hints.config import HintsConfig
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.seeding import derive_seed
 
-COMPONENTS = ("safety", "efficiency", "comfort")
 FACTOR_RANGE = (0.25, 4.0)
 RULE = "outcome-multiplicative/1"
 RULE_RATE = 1.0  # surrogate: f_i = 1 + RULE_RATE * feedback_i

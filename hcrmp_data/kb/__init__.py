@@ -9,19 +9,17 @@ is imported here: faiss, torch and sentence-transformers load on first use.
 from __future__ import annotations
 
 from hcrmp_data.kb.build import BuildResult, KbBuildConfig, build_kb
-from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, Passage, load_corpus
+from hcrmp_data.kb.corpus import Corpus, CorpusError, Passage, load_corpus
 from hcrmp_data.kb.embedders import EMBEDDERS, Embedder, EmbedderError, EmbedderOptions, make_embedder
 from hcrmp_data.kb.lexical import Bm25
-from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.priors import WeightPrior, combine_priors
 from hcrmp_data.kb.ranking import DENSE, FUSED, RankingConfig, ranking_for
 from hcrmp_data.kb.retrieval import Hit, KbError, KnowledgeBase, Retrieval, open_kb
 
 __all__ = [
-    "ATTRIBUTES",
     "DENSE",
     "EMBEDDERS",
     "FUSED",
-    "SCENARIOS",
     "Bm25",
     "BuildResult",
     "Corpus",

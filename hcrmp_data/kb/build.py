@@ -22,8 +22,8 @@ from hcrmp_data.kb.embedders import (
     EmbedderOptions,
     make_embedder,
 )
-from hcrmp_data.kb.priors import ATTRIBUTES
 from hcrmp_data.kb.ranking import ranking_for
+from hcrmp_data.names import COMPONENTS
 
 if TYPE_CHECKING:
     import numpy as np
@@ -156,7 +156,7 @@ def passages_table(passages: tuple[Passage, ...]) -> pa.Table:
         "tags": pa.array([list(p.tags) for p in passages], type=pa.list_(pa.string())),
         "scenarios": pa.array([list(p.scenarios) for p in passages], type=pa.list_(pa.string())),
     }
-    for i, name in enumerate(ATTRIBUTES):
+    for i, name in enumerate(COMPONENTS):
         columns[f"{name}_lo"] = pa.array([p.prior.lo[i] for p in passages], type=pa.float64())
         columns[f"{name}_hi"] = pa.array([p.prior.hi[i] for p in passages], type=pa.float64())
     return pa.table(columns)

@@ -17,9 +17,7 @@ from typing import Any
 from hcrmp_data.config import canonical_json
 from hcrmp_data.errors import HcrmpError
 from hcrmp_data.kb.priors import PriorError, WeightPrior
-
-SCENARIOS: tuple[str, ...] = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-"""The env's scenario names; a passage lists those it bears on."""
+from hcrmp_data.names import SCENARIOS
 
 KINDS: tuple[str, ...] = ("regulation", "guideline", "standard", "prior")
 """regulation: a statute or code; guideline: official advice or a rating protocol; standard: ISO/IEEE/UN

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from hcrmp_data.config import unknown_and_missing
-from hcrmp_data.kb.corpus import SCENARIOS, Corpus, CorpusError, read_jsonl
+from hcrmp_data.kb.corpus import Corpus, CorpusError, read_jsonl
+from hcrmp_data.names import SCENARIOS
 
 QUERY_FIELDS = ("id", "text", "style", "scenario", "relevant", "split")
 REQUIRED_QUERY_FIELDS = QUERY_FIELDS[:5]

@@ -13,9 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from hcrmp_data.config import unknown_and_missing
-
-ATTRIBUTES: tuple[str, ...] = ("safety", "efficiency", "comfort")
-"""The critic attributes, in the order the multi-critic PPO uses them."""
+from hcrmp_data.names import COMPONENTS
 
 _EPS = 1e-9
 
@@ -28,13 +26,13 @@ class PriorError(ValueError):
 class WeightPrior:
     """Per-attribute bounds on the critic weights; feasible set = the box intersected with the simplex."""
 
-    lo: tuple[float, float, float]  # lower bound per attribute, in ATTRIBUTES order
-    hi: tuple[float, float, float]  # upper bound per attribute, in ATTRIBUTES order
+    lo: tuple[float, float, float]  # lower bound per attribute, in COMPONENTS order
+    hi: tuple[float, float, float]  # upper bound per attribute, in COMPONENTS order
 
     def __post_init__(self) -> None:
-        if len(self.lo) != len(ATTRIBUTES) or len(self.hi) != len(ATTRIBUTES):
-            raise PriorError(f"a prior needs {len(ATTRIBUTES)} bounds, one per attribute {ATTRIBUTES}")
-        for name, lo, hi in zip(ATTRIBUTES, self.lo, self.hi, strict=True):
+        if len(self.lo) != len(COMPONENTS) or len(self.hi) != len(COMPONENTS):
+            raise PriorError(f"a prior needs {len(COMPONENTS)} bounds, one per attribute {COMPONENTS}")
+        for name, lo, hi in zip(COMPONENTS, self.lo, self.hi, strict=True):
             if not (0.0 <= lo <= 1.0 and 0.0 <= hi <= 1.0):
                 raise PriorError(f"{name}: bounds [{lo}, {hi}] must lie in [0, 1]")
             if lo > hi:
@@ -62,12 +60,12 @@ class WeightPrior:
             raise PriorError('expected an object such as {"safety": [0.5, 1.0]}')
         if not data:
             raise PriorError('is empty: bound at least one attribute, e.g. {"safety": [0.4, 1.0]}')
-        unknown = sorted(set(data) - set(ATTRIBUTES))
+        unknown = sorted(set(data) - set(COMPONENTS))
         if unknown:
-            raise PriorError(f"unknown attribute {unknown[0]!r}; attributes are {', '.join(ATTRIBUTES)}")
+            raise PriorError(f"unknown attribute {unknown[0]!r}; attributes are {', '.join(COMPONENTS)}")
         lo = [0.0, 0.0, 0.0]
         hi = [1.0, 1.0, 1.0]
-        for i, name in enumerate(ATTRIBUTES):
+        for i, name in enumerate(COMPONENTS):
             if name not in data:
                 continue
             pair = data[name]
@@ -83,7 +81,7 @@ class WeightPrior:
     def to_json(self) -> dict[str, list[float]]:
         """The bounded attributes only, as ``{"safety": [lo, hi]}`` (the inverse of ``from_json``)."""
         out: dict[str, list[float]] = {}
-        for name, lo, hi in zip(ATTRIBUTES, self.lo, self.hi, strict=True):
+        for name, lo, hi in zip(COMPONENTS, self.lo, self.hi, strict=True):
             if lo > 0.0 or hi < 1.0:
                 out[name] = [lo, hi]
         return out
@@ -127,7 +125,7 @@ class WeightPrior:
             if self.lo[i] - _EPS <= out[i] + residue <= self.hi[i] + _EPS:
                 out[i] = min(self.hi[i], max(self.lo[i], out[i] + residue))
                 break
-        return dict(zip(ATTRIBUTES, out, strict=True))
+        return dict(zip(COMPONENTS, out, strict=True))
 
     def _clip(self, vec: Sequence[float], t: float) -> list[float]:
         return [min(h, max(lo, v - t)) for v, lo, h in zip(vec, self.lo, self.hi, strict=True)]
@@ -148,9 +146,9 @@ def combine_priors(priors: Sequence[WeightPrior]) -> WeightPrior:
 
 
 def _as_vector(weights: Mapping[str, float]) -> list[float]:
-    unknown, missing = unknown_and_missing(weights, ATTRIBUTES)
+    unknown, missing = unknown_and_missing(weights, COMPONENTS)
     if unknown:
-        raise PriorError(f"unknown attribute {unknown!r}; attributes are {', '.join(ATTRIBUTES)}")
+        raise PriorError(f"unknown attribute {unknown!r}; attributes are {', '.join(COMPONENTS)}")
     if missing:
-        raise PriorError(f"missing weight for {missing!r}: give all of {', '.join(ATTRIBUTES)}")
-    return [float(weights[name]) for name in ATTRIBUTES]
+        raise PriorError(f"missing weight for {missing!r}: give all of {', '.join(COMPONENTS)}")
+    return [float(weights[name]) for name in COMPONENTS]

@@ -29,8 +29,9 @@ from hcrmp_data.kb.build import (
 )
 from hcrmp_data.kb.corpus import Corpus, Passage
 from hcrmp_data.kb.embedders import Embedder, EmbedderOptions, make_embedder, options_from_config
-from hcrmp_data.kb.priors import ATTRIBUTES, WeightPrior, combine_priors
+from hcrmp_data.kb.priors import WeightPrior, combine_priors
 from hcrmp_data.kb.ranking import RankingConfig, ranking_for
+from hcrmp_data.names import COMPONENTS
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
@@ -331,8 +332,8 @@ def _read_passages(artifact: Artifact) -> list[Passage]:
         if row["position"] != expected:
             raise KbError(f"artifact {artifact.id}: passages table has a gap at position {expected}")
         prior = WeightPrior(
-            lo=tuple(row[f"{a}_lo"] for a in ATTRIBUTES),  # type: ignore[arg-type]
-            hi=tuple(row[f"{a}_hi"] for a in ATTRIBUTES),  # type: ignore[arg-type]
+            lo=tuple(row[f"{a}_lo"] for a in COMPONENTS),  # type: ignore[arg-type]
+            hi=tuple(row[f"{a}_hi"] for a in COMPONENTS),  # type: ignore[arg-type]
         )
         passages.append(
             Passage(

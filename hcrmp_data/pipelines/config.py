@@ -17,8 +17,9 @@ from hcrmp_data.config import from_dict, load_toml
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.kb.build import KbBuildConfig
+from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.rl.config import EvalConfig, TrainConfig
-from hcrmp_data.rollout.config import DENSITIES, POLICIES, SCENARIOS, RolloutConfig
+from hcrmp_data.rollout.config import POLICIES, RolloutConfig
 
 PROFILES_DIR = "pipelines"  # next to the project's kb/ folder
 # Every stage the runner knows, in the order it runs them.

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.config import finite_json
 from hcrmp_data.hints.cache import OUTCOMES
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.pipelines.config import Profile, rate_tag
 
 if TYPE_CHECKING:
@@ -36,7 +37,6 @@ IMPL_VERSION = 3  # bump when the report's tables or figures change for the same
 REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
-WEIGHTS = ("safety", "efficiency", "comfort")
 SAFETY_CRITICAL = ("trilemma", "occluded_pedestrian")  # the paper's Table 2 conditions
 ABLATION = ("hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm")  # Table 3 rows (ours: + no-scm)
 SCM_OUTCOMES = OUTCOMES  # every SemanticCache outcome, in its order
@@ -221,8 +221,9 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     """
     import numpy as np
 
+    weight_columns = (*COMPONENTS, *(f"raw_{w}" for w in COMPONENTS))  # anchored, then raw
     table = hints.table("hints", columns=["prompt_hash", "status", "hallucinated", "hallucination_kinds",
-                                          "latency_ms", "scenario_class", *WEIGHTS, *(f"raw_{w}" for w in WEIGHTS)])
+                                          "latency_ms", "scenario_class", *weight_columns])
     by_hash: dict[str, list[dict[str, Any]]] = {}
     for row in table.to_pylist():
         by_hash.setdefault(row["prompt_hash"], []).append(row)
@@ -255,7 +256,7 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
         for kind in row["hallucination_kinds"] or ():
             kinds[kind] = kinds.get(kind, 0) + 1
         if row["status"] == "ok" and row["scenario_class"]:
-            cls = classes.setdefault(row["scenario_class"], {k: [] for k in (*WEIGHTS, *(f"raw_{w}" for w in WEIGHTS))})
+            cls = classes.setdefault(row["scenario_class"], {k: [] for k in weight_columns})
             for key, values in cls.items():
                 if row[key] is not None:
                     values.append(float(row[key]))
@@ -609,8 +610,8 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
             out += _md_table(["hallucination kind", "responses"], sorted(overall["hallucination_kinds"].items()))
         out += ["", "Mean reward weights by hinted scenario class, raw (the response) and anchored (CSA, to the "
                 "retrieved passages' priors):", ""]
-        out += _md_table(["class", "samples", *(f"raw {w}" for w in WEIGHTS), *WEIGHTS], [
-            (c, v["samples"], *(_fmt(v[f"raw_{w}"], 3) for w in WEIGHTS), *(_fmt(v[w], 3) for w in WEIGHTS))
+        out += _md_table(["class", "samples", *(f"raw {w}" for w in COMPONENTS), *COMPONENTS], [
+            (c, v["samples"], *(_fmt(v[f"raw_{w}"], 3) for w in COMPONENTS), *(_fmt(v[w], 3) for w in COMPONENTS))
             for c, v in overall["weights_by_class"].items()])
         out += [""]
     if figures:

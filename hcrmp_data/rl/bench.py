@@ -33,13 +33,14 @@ import numpy as np
 
 from hcrmp_data.config import apply_overrides, deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError
-from hcrmp_data.rl.config import DEFAULT_PPO, SCENARIOS, EvalConfig, TrainConfig
+from hcrmp_data.names import DENSITIES, SCENARIOS
+from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import get_method
 from hcrmp_data.sim.metrics import METRIC_NAMES
 from hcrmp_data.workers import exit_with_parent
 
-BENCH_DENSITIES = ("low", "medium", "high")  # a benchmark cell has one density (no mixed)
-ALL_CELLS: tuple[tuple[str, str], ...] = tuple((s, d) for s in SCENARIOS for d in BENCH_DENSITIES)
+# A benchmark cell has one density (never mixed).
+ALL_CELLS: tuple[tuple[str, str], ...] = tuple((s, d) for s in SCENARIOS for d in DENSITIES)
 DEFAULT_METHODS = ("ppo", "hcrmp")
 RUN_KEYS = ("method", "scenario", "density", "steps", "seed", "iterations")  # set per run, never by --set
 BENCH_DIR = ("bench", "learn")  # default --out under the home
@@ -68,9 +69,9 @@ def parse_cells(items: Iterable[str]) -> tuple[tuple[str, str], ...]:
                 if scenario != "all" and scenario not in SCENARIOS:
                     raise ConfigError(f"--cells {text!r}: unknown scenario {scenario!r}; choose from all, "
                                       f"{', '.join(SCENARIOS)}")
-                if density != "all" and density not in BENCH_DENSITIES:
+                if density != "all" and density not in DENSITIES:
                     raise ConfigError(f"--cells {text!r}: unknown density {density!r}; choose from all, "
-                                      f"{', '.join(BENCH_DENSITIES)}")
+                                      f"{', '.join(DENSITIES)}")
                 wanted = [(s, d) for s, d in ALL_CELLS if scenario in ("all", s) and density in ("all", d)]
             out.extend(c for c in wanted if c not in out)
     if not out:

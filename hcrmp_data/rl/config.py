@@ -11,9 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hcrmp_data.errors import ConfigError
-
-SCENARIOS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITIES = ("low", "medium", "high", "mixed")
+from hcrmp_data.names import DENSITY_CHOICES, SCENARIOS
 
 # The shared PPO hyperparameters of every method on the SUMO envs (``--set ppo.KEY=VALUE`` overrides).
 DEFAULT_PPO: dict[str, Any] = {
@@ -55,8 +53,8 @@ class TrainConfig:
         get_method(self.method)
         if self.scenario not in SCENARIOS:
             raise ConfigError(f"--scenario {self.scenario!r}: choose one of {', '.join(SCENARIOS)}")
-        if self.density not in DENSITIES:
-            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITIES)}")
+        if self.density not in DENSITY_CHOICES:
+            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITY_CHOICES)}")
         for name in ("steps", "hint_period", "max_agents"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name}: must be >= 1, got {getattr(self, name)}")
@@ -84,8 +82,8 @@ class EvalConfig:
             raise ConfigError(f"--episodes: must be >= 1, got {self.episodes}")
         if self.scenario is not None and self.scenario not in SCENARIOS:
             raise ConfigError(f"--scenario {self.scenario!r}: choose one of {', '.join(SCENARIOS)}")
-        if self.density is not None and self.density not in DENSITIES:
-            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITIES)}")
+        if self.density is not None and self.density not in DENSITY_CHOICES:
+            raise ConfigError(f"--density {self.density!r}: choose one of {', '.join(DENSITY_CHOICES)}")
         if self.bootstrap < 100:
             raise ConfigError(f"eval.bootstrap: use at least 100 resamples, got {self.bootstrap}")
         if not 0.5 <= self.confidence < 1.0:

@@ -39,13 +39,13 @@ import gymnasium as gym
 import numpy as np
 
 from hcrmp_data.errors import ConfigError
-from hcrmp_data.rl.methods import ASR_DIM, COMPONENTS, WEIGHTS_DIM, Method, curriculum_density, get_method
+from hcrmp_data.names import COMPONENTS, DENSITIES, DENSITY_CHOICES
+from hcrmp_data.rl.methods import ASR_DIM, WEIGHTS_DIM, Method, curriculum_density, get_method
 from hcrmp_data.seeding import rng
 
 if TYPE_CHECKING:
     import pyarrow as pa
 
-DENSITY_CHOICES = ("low", "medium", "high", "mixed")
 EQUAL = np.full(WEIGHTS_DIM, 1.0 / WEIGHTS_DIM)
 _SEED_SPACE = 2**31 - 1  # training plan seeds lie in [0, 2**31 - 1)
 
@@ -172,7 +172,7 @@ class HintEnv(gym.Wrapper):
             done = self.spec_.steps_done + self._local_steps * self.spec_.n_envs
             return curriculum_density(done / max(self.spec_.total_steps, 1))
         if self.spec_.density == "mixed":
-            return ("low", "medium", "high")[int(self._episodes.integers(3))]
+            return DENSITIES[int(self._episodes.integers(len(DENSITIES)))]
         return self.spec_.density
 
     def step(self, action: Any):  # noqa: ANN201
@@ -422,5 +422,5 @@ def make_worker_envs(fns: Sequence[Callable[[], gym.Env]], workers: int | None =
     return envs
 
 
-__all__ = ["DENSITY_CHOICES", "EnvSpec", "HintEnv", "HintSource", "OneEnvVector", "SemanticReward", "env_fns",
+__all__ = ["EnvSpec", "HintEnv", "HintSource", "OneEnvVector", "SemanticReward", "env_fns",
            "equal_fallback_rows", "make_learner_env", "make_worker_envs"]

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import COMPONENTS
 
-COMPONENTS = ("safety", "efficiency", "comfort")
 ASR_DIM = 13  # 4 scenario-level + 9 object-level (hints.encoding)
-WEIGHTS_DIM = 3  # lambda: safety, efficiency, comfort
+WEIGHTS_DIM = len(COMPONENTS)  # lambda: one weight per reward component
 
 # VLM-RL's contrastive language goals, rewritten for the condition text of ``hints.conditions.describe``.
 POSITIVE_GOAL = ("Traffic flows smoothly: the road ahead is clear and the ego vehicle keeps a safe distance, "

@@ -41,8 +41,9 @@ import numpy as np
 
 from hcrmp_data.config import deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError, HcrmpError
+from hcrmp_data.names import COMPONENTS, DENSITIES
 from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
-from hcrmp_data.rl.methods import COMPONENTS, Method, get_method
+from hcrmp_data.rl.methods import Method, get_method
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.store.result import StageResult
 from hcrmp_data.workers import exit_with_parent, spawn_pool
@@ -545,7 +546,7 @@ def eval_seeds(scenario: str, density: str, episodes: int) -> list[tuple[int, st
     """
     out = []
     for j in range(episodes):
-        d = density if density != "mixed" else ("low", "medium", "high")[derive_seed(0, "eval-density", j) % 3]
+        d = density if density != "mixed" else DENSITIES[derive_seed(0, "eval-density", j) % len(DENSITIES)]
         out.append((EVAL_SEED_FLAG | derive_seed(0, "eval", scenario, density, j), d))
     return out
 

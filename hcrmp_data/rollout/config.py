@@ -5,17 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import DENSITIES, SCENARIOS
 
 POLICIES = ("scripted", "random")
-SCENARIOS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITIES = ("low", "medium", "high")
 
 
 @dataclass(frozen=True)
 class RolloutConfig:
     """What ``rollout`` runs (also the ``[rollout]`` section of a pipeline file)."""
 
-    scenario: str = "overtaking"  # driving condition (hcrmp_data.sim.scenarios.SCENARIOS)
+    scenario: str = "overtaking"  # driving condition (hcrmp_data.names.SCENARIOS)
     density: str = "medium"  # traffic density: low, medium, high
     episodes: int = 10  # number of episodes
     seed: int = 0  # run seed; episode seeds are derive_seed(seed, "rollout", episode)

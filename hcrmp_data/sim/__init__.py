@@ -6,8 +6,8 @@ libsumo is imported only when an env starts its simulation (``sim/sumo.py``).
 
 from __future__ import annotations
 
+from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.sim.registration import ENV_IDS, make_env, make_vec_env, register_envs
-from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS
 
 register_envs()
 

@@ -19,8 +19,8 @@ import statistics
 import time
 from pathlib import Path
 
+from hcrmp_data.names import SCENARIOS
 from hcrmp_data.seeding import derive_seed
-from hcrmp_data.sim.scenarios import SCENARIOS
 from hcrmp_data.workers import spawn_pool
 
 WARM_UP_SEED = 999_999_937

@@ -15,7 +15,7 @@ from pathlib import Path
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.sim.metrics import METRIC_NAMES, aggregate
-from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS, check_names
+from hcrmp_data.sim.scenarios import check_names
 from hcrmp_data.workers import spawn_pool
 
 POLICIES = ("scripted", "random")
@@ -116,4 +116,4 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["DENSITIES", "SCENARIOS", "drive", "expand", "format_table", "run_cell"]
+__all__ = ["drive", "expand", "format_table", "run_cell"]

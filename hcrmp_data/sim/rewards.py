@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 from hcrmp_data.config import unknown_and_missing
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import COMPONENTS
 
-COMPONENTS = ("safety", "efficiency", "comfort")
 TERMINAL_PENALTY = 10.0  # safety on a collision or leaving the road (see the module docstring)
 COMFORT_SCALE = 0.01  # the largest comfort penalty per step, a tenth of the best efficiency reward
 TIME_COST = 0.02  # efficiency paid per step: driving slower than a fifth of the speed limit is a loss

@@ -21,11 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.seeding import derive_seed, rng
 
 LANE_WIDTH = 3.2
-SCENARIOS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-DENSITIES = ("low", "medium", "high")
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from hcrmp_data.hints.backends import Reply, Request
 from hcrmp_data.hints.conditions import OBJECT_CATEGORIES, Condition
 from hcrmp_data.hints.config import HALLUCINATION_KINDS, SURROGATE_MODEL, SurrogateConfig
 from hcrmp_data.hints.prompts import CRITICALITY_LABELS, SCENARIO_LABELS
-from hcrmp_data.kb.priors import ATTRIBUTES
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.seeding import rng
 
 MODEL = SURROGATE_MODEL
@@ -53,8 +53,8 @@ def rule_weights(condition: Condition, priors: Sequence = ()) -> dict[str, float
     w = raw / raw.sum()
     if priors:
         centre = prior_centre(priors)
-        w = 0.75 * w + 0.25 * np.array([centre[a] for a in ATTRIBUTES])
-    return dict(zip(ATTRIBUTES, (float(x) for x in w), strict=True))
+        w = 0.75 * w + 0.25 * np.array([centre[a] for a in COMPONENTS])
+    return dict(zip(COMPONENTS, (float(x) for x in w), strict=True))
 
 
 def rule_agents(condition: Condition) -> list[tuple[str, str]]:
@@ -99,7 +99,7 @@ class SurrogateBackend:
         agents = rule_agents(cond)
         if base is None:
             base = rule_weights(cond, request.priors)
-        w = np.array([base[a] for a in ATTRIBUTES])
+        w = np.array([base[a] for a in COMPONENTS])
         if self.temperature > 0:
             w = g.dirichlet(np.maximum(w, 1e-3) * 40.0 / self.temperature)
         kinds: list[str] = []
@@ -137,7 +137,7 @@ class SurrogateBackend:
         text = json.dumps({
             "scenario_class": scenario,
             "critical_agents": [{"direction": d, "criticality": c} for d, c in agents],
-            "weights": dict(zip(ATTRIBUTES, rounded, strict=True)),
+            "weights": dict(zip(COMPONENTS, rounded, strict=True)),
             "rationale": f"{scenario}; {len(agents)} critical agents",
         }, sort_keys=True)
         return Reply(text=text, latency_ms=round(latency, 3), hallucinated=bool(kinds),

@@ -12,9 +12,9 @@ import sys
 from pathlib import Path
 
 from hcrmp_data.errors import SimulationError
+from hcrmp_data.names import SCENARIOS
 
-NETWORK_DIR = Path(__file__).resolve().parent
-NETWORK_NAMES = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
+NETWORK_DIR = Path(__file__).resolve().parent  # one folder per scenario, named as the scenario
 
 # netconvert options: keep our coordinates (no offset normalisation), no U-turns, no guessed extras.
 NETCONVERT_OPTIONS = (
@@ -66,6 +66,6 @@ def _strip_provenance_comment(path: Path) -> None:
 
 def main() -> None:
     """Rebuild every shipped network (``make networks``)."""
-    for name in NETWORK_NAMES:
+    for name in SCENARIOS:
         print(build(name))
 

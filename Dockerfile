@@ -5,47 +5,105 @@
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data drive --episodes 10
 #   docker run --rm -v "$PWD/results:/results" hcrmp-data hcrmp-data verify /results
 #
-# torch comes from the CPU wheel index (about 200 MB, not a multi-GB CUDA build), pinned by
-# constraints.txt like everything else, so the image installs the same versions as `make`.
-FROM python:3.11-slim-bookworm
+# `make docker-check` (.ci/docker-check) builds it, runs the default command and verifies the results.
+#
+# Two stages: `build` compiles the env's C kernels and installs everything into the venv /opt/venv; the final
+# stage gets that venv and the few runtime libraries, so gcc, headers and pip's work files stay behind.
+# torch comes from the CPU wheel index (about 200 MB, not a multi-GB CUDA build), pinned by constraints.txt
+# like everything else, so the image installs the same versions as `make`.
+FROM python:3.11-slim-bookworm AS build
 
-# libsumo's shared library links X11 and OpenGL client libraries (no display is ever opened). gcc builds
-# the env's C kernels (hcrmp_data/sim/_native.c; without it the install falls back to the slower Python ones).
-# Debian package versions are left to the bookworm release: pinning them breaks on every point release.
+SHELL ["/bin/bash", "-o", "pipefail", "-c"]
+
+# gcc builds the env's C kernels (hcrmp_data/sim/_native.c). libgl1 is here only to hand its two libraries
+# to the final stage (below). Debian package versions are left to the bookworm release: pinning them breaks
+# on every point release.
 # hadolint ignore=DL3008
 RUN apt-get update \
-    && apt-get install -y --no-install-recommends libgl1 libx11-6 libxext6 libxrender1 libexpat1 gcc libc6-dev \
-    && rm -rf /var/lib/apt/lists/*
+    && apt-get install -y --no-install-recommends gcc libc6-dev libgl1 \
+    && rm -rf /var/lib/apt/lists/* \
+    && mkdir /opt/gl \
+    && cp -L "$(dpkg -L libgl1 | grep '/libGL\.so\.1$')" "$(dpkg -L libglx0 | grep '/libGLX\.so\.0$')" /opt/gl/
 
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PYTHONDONTWRITEBYTECODE=1 \
-    PYTHONUNBUFFERED=1
+    PATH=/opt/venv/bin:$PATH
+RUN python -m venv /opt/venv
 
 WORKDIR /opt/hcrmp
 
-# Dependencies first (this layer is reused while only the code changes). torch alone from the CPU wheel
-# index: its 2.13.0+cpu satisfies constraints.txt's torch==2.13.0, so the second install keeps it. The rest
-# are pyproject's own dependency list (read, not copied here, so the two cannot drift), pinned by constraints.txt.
+# Dependencies first (this layer is reused while only the code changes). torch alone, the +cpu build, from
+# TORCH_INDEX_URL (another index, or a wheel folder in pip's configuration, where the CPU index is out of reach);
+# it satisfies constraints.txt's torch==2.13.0, so the second install keeps it. The rest are pyproject's own
+# dependency list (read, not copied here, so the two cannot drift), pinned by constraints.txt, less
+# eclipse-sumo: it brings netconvert (470 MB) to rebuild the shipped networks, which the image never does.
+ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 COPY constraints.txt pyproject.toml ./
-RUN pip install --index-url https://download.pytorch.org/whl/cpu torch==2.13.0 \
-    && python -c "import tomllib; print('\\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" \
-        > /tmp/requirements.txt \
+RUN pip install --index-url "$TORCH_INDEX_URL" torch==2.13.0+cpu \
+    && python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\\n')" \
+        | grep -v '^eclipse-sumo' > /tmp/requirements.txt \
     && pip install -c constraints.txt -r /tmp/requirements.txt
 
-# The package, its knowledge-base corpus and the pipeline profiles (a profile's paths are relative to this folder).
+# Never loaded by the main job (about 420 MB): the packages' own test suites; torch's C++ tests, test programs and
+# headers (for building extensions); the symbol tables of torch's two big libraries (their dynamic symbols stay,
+# only C++ stack traces lose names). torch_shm_manager stays: `import torch` looks for it.
+RUN site="$(python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
+    && find "$site" -type d -name tests -prune -exec rm -r {} + \
+    && rm -r "$site/torch/test" "$site/torch/include" \
+    && find "$site/torch/bin" -type f ! -name torch_shm_manager -delete \
+    && strip --strip-unneeded "$site/torch/lib/libtorch_cpu.so" "$site/torch/lib/libtorch_python.so"
+
 COPY README.md ./
 COPY hcrmp_data ./hcrmp_data
+# pip check, less the one requirement left out on purpose (above)
+RUN pip install -c constraints.txt --no-deps . \
+    && broken="$(pip check | grep -v -e '^No broken requirements' -e 'requires eclipse-sumo, which is not installed' || true)" \
+    && if [ -n "$broken" ]; then echo "$broken"; exit 1; fi
+
+# The C kernels must have compiled: the install skips them silently when it cannot, and the image would run
+# the slower Python kernels. -I: the installed package, not the source folder in the working directory.
+RUN python -I -c "from hcrmp_data.sim import native; raise SystemExit(native.kernels() != 'c')" || { \
+        include="$(python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"; \
+        if [ ! -f "$include/Python.h" ]; then \
+            echo "C kernels not built: no Python.h in $include: install the Python headers (python3-dev on Debian)"; \
+        elif ! command -v gcc >/dev/null; then \
+            echo "C kernels not built: no C compiler: install gcc"; \
+        else \
+            echo "C kernels not built: rebuild with 'pip install -v .' to see the compiler's error"; \
+        fi; \
+        exit 1; }
+
+
+FROM python:3.11-slim-bookworm
+
+# libsumo and pyarrow link libatomic, X11 and libGL (libsumo never opens a display). libGL.so.1 and libGLX.so.0
+# come from the build stage: their packages would also pull Mesa and LLVM (165 MB), which nothing here loads.
+# apt-get clean: not every base image drops the downloaded packages by itself.
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libatomic1 libglvnd0 libx11-6 libxext6 libxrender1 libexpat1 \
+    && apt-get clean \
+    && rm -rf /var/lib/apt/lists/*
+COPY --from=build /opt/gl/ /usr/local/lib/
+COPY --from=build /opt/venv /opt/venv
+
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1
+
+# The runtime libraries load, and the C kernels with them.
+RUN ldconfig \
+    && python -I -c "import libsumo, torch, faiss; from hcrmp_data.sim import native; assert native.kernels() == 'c'" \
+    && useradd --create-home --uid 1000 --user-group hcrmp \
+    && mkdir -p /results \
+    && chown hcrmp:hcrmp /results
+
+# The knowledge-base corpus, the pipeline profiles (a profile's paths are relative to this folder) and the
+# reference checkpoints.
+WORKDIR /opt/hcrmp
 COPY kb ./kb
 COPY pipelines ./pipelines
 COPY checkpoints ./checkpoints
-RUN pip install -c constraints.txt --no-deps . \
-    && pip check \
-    && python -I -c "from hcrmp_data.sim import native; assert native.kernels() == 'c', 'C kernels not built'"
-
-RUN useradd --create-home --uid 1000 --user-group hcrmp \
-    && mkdir -p /results \
-    && chown hcrmp:hcrmp /results
 
 ENV HCRMP_HOME=/results \
     HF_HUB_OFFLINE=1 \

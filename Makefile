@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: repro drive test lint bench networks reference clean
+.PHONY: repro drive test lint bench networks reference docker-check clean
 
 $(STAMP): pyproject.toml constraints.txt hcrmp_data/sim/_native.c
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -36,6 +36,9 @@ networks: $(STAMP)  ## rebuild the shipped SUMO networks from their plain XML wi
 
 reference: $(STAMP)  ## rerun the smoke profile: ship its checkpoints to checkpoints/ and pin it in pipelines/smoke.lock
 	$(BIN)/python -m hcrmp_data.pipelines.reference --profile smoke --out checkpoints --lock pipelines/smoke.lock
+
+docker-check:  ## build the image, run its main job and verify the results (minutes: not in `make test`)
+	.ci/docker-check
 
 clean:
 	rm -rf $(VENV)

@@ -1,7 +1,8 @@
-"""The Dockerfile, without a Docker engine: hadolint's verdict and what the image would run.
+"""The Dockerfile, without a Docker engine: hadolint's verdict, what the image would run and what it holds.
 
 The image's default command must be the README's main job, i.e. the command of the Makefile's ``repro``
-target (``make repro``): change both together.
+target (``make repro``): change both together. Building and running the image is ``make docker-check``
+(.ci/docker-check), too heavy for every test run; these tests only read files.
 """
 
 from __future__ import annotations
@@ -41,10 +42,31 @@ def _instructions() -> list[tuple[str, str]]:
     return out
 
 
-def _one(name: str) -> list[str]:
-    found = [args for word, args in _instructions() if word == name]
+def _stages() -> list[list[tuple[str, str]]]:
+    """The instructions of each build stage, each list starting with its FROM."""
+    stages: list[list[tuple[str, str]]] = []
+    for word, args in _instructions():
+        if word == "FROM":
+            stages.append([])
+        assert stages, f"{word} before the first FROM"
+        stages[-1].append((word, args))
+    return stages
+
+
+def _one(name: str, instructions: list[tuple[str, str]] | None = None) -> list[str]:
+    found = [args for word, args in (instructions or _instructions()) if word == name]
     assert found, f"Dockerfile has no {name} instruction"
     return found
+
+
+def _final() -> list[tuple[str, str]]:
+    return _stages()[-1]
+
+
+def _build() -> list[tuple[str, str]]:
+    """The stage named ``build``: the one that compiles and installs."""
+    (stage,) = [s for s in _stages() if s[0][1].split()[-2:] == ["AS", "build"]]
+    return stage
 
 
 def _makefile_main_job() -> list[str]:
@@ -98,11 +120,11 @@ def test_default_command_parses() -> None:
 
 
 def test_image_runs_offline_as_non_root_with_results_volume() -> None:
-    env = " ".join(_one("ENV"))
+    env = " ".join(_one("ENV", _final()))
     assert re.search(r"\bHCRMP_HOME=/results\b", env)
     assert re.search(r"\bHF_HUB_OFFLINE=1\b", env)
-    assert any("/results" in v for v in _one("VOLUME"))
-    user = _one("USER")[-1].split(":")[0]
+    assert any("/results" in v for v in _one("VOLUME", _final()))
+    user = _one("USER", _final())[-1].split(":")[0]
     assert user not in ("root", "0"), "the image must not run as root"
 
 
@@ -110,19 +132,85 @@ def test_cpu_torch_through_the_constraints_file() -> None:
     runs = _one("RUN")
     torch_installs = [r for r in runs if re.search(r"pip install [^&]*torch==", r)]
     assert torch_installs, "torch is not installed explicitly"
-    pinned = re.search(r"torch==([0-9.]+)", torch_installs[0]).group(1)  # type: ignore[union-attr]
-    assert f"torch=={pinned}\n" in (ROOT / "constraints.txt").read_text(), "torch pin differs from constraints.txt"
-    assert re.search(r"--index-url \S+/whl/cpu\b", torch_installs[0]), "torch must come from the CPU wheel index"
-    assert all("-c constraints.txt" in r for r in runs if "pip install" in r and "torch==" not in r)
+    pinned = re.search(r"torch==([0-9.]+)\+cpu\b", torch_installs[0])
+    assert pinned, "torch must be pinned to the CPU build (torch==X+cpu), whichever index it comes from"
+    constraints = (ROOT / "constraints.txt").read_text()
+    assert f"torch=={pinned.group(1)}\n" in constraints, "torch pin differs from constraints.txt"
+    # the index is a build argument (.ci/docker-check points it elsewhere where the CPU index is out of reach),
+    # and its default is the CPU wheel index
+    assert '--index-url "$TORCH_INDEX_URL"' in torch_installs[0]
+    (default,) = [a.split("=", 1)[1] for a in _one("ARG", _build()) if a.startswith("TORCH_INDEX_URL=")]
+    assert re.fullmatch(r"https://\S+/whl/cpu", default), "TORCH_INDEX_URL must default to the CPU wheel index"
+    installs = [c for r in runs for c in r.split("&&") if c.strip().startswith("pip install")]
+    assert all("-c constraints.txt" in c for c in installs if "torch==" not in c)
+
+
+def test_one_base_image_for_every_stage() -> None:
+    # .ci/docker-check makes a stand-in under the first FROM's name where no registry has it
+    bases = {s[0][1].split()[0] for s in _stages()}
+    assert len(_stages()) >= 2 and len(bases) == 1, f"expected a build and a final stage on one base, got {bases}"
+
+
+def test_final_stage_gets_the_venv_and_no_build_tools() -> None:
+    final = " ".join(args for word, args in _final() if word == "RUN")
+    for tool in ("gcc", "libc6-dev", "python3-dev", "build-essential", "pip install"):
+        assert tool not in final, f"the final stage installs {tool}: build it in the build stage"
+    assert re.search(r"\bgcc\b", " ".join(_one("RUN", _build()))), "the build stage has no C compiler"
+    copies = [args.split() for args in _one("COPY", _final())]
+    assert ["--from=build", "/opt/venv", "/opt/venv"] in copies
+    assert re.search(r"\bPATH=/opt/venv/bin:", " ".join(_one("ENV", _final())))
+
+
+def test_the_c_kernels_are_checked_and_the_failure_names_the_cause() -> None:
+    checks = [r for r in _one("RUN", _build()) if "native.kernels()" in r]
+    assert checks, "the build must stop when the C kernels did not compile"
+    assert "python -I" in checks[0], "without -I the check imports the source folder, which has no built kernels"
+    assert "Python.h" in checks[0] and "python3-dev" in checks[0], "the message must name the missing headers"
+    assert any("native.kernels() == 'c'" in r for r in _one("RUN", _final())), "the final image's kernels must load"
+
+
+def test_only_the_main_dependencies_are_installed() -> None:
+    runs = " ".join(_one("RUN"))
+    assert "optional-dependencies" not in runs and not re.search(r"pip install [^&]*\.\[", runs), \
+        "the image installs extras (dev, ray, tensorboard, ...): the main job imports none of them"
+    assert "['project']['dependencies']" in runs, "the requirements must be read from pyproject.toml"
+
+
+def test_left_out_requirements_are_excused_in_pip_check_and_still_exist() -> None:
+    runs = " ".join(_one("RUN", _build()))
+    left_out = re.findall(r"grep -v '\^([A-Za-z0-9_.-]+)'", runs)
+    text = (ROOT / "pyproject.toml").read_text()
+    deps = text.split("dependencies = [", 1)[1].split("]", 1)[0]
+    for name in left_out:
+        assert f'"{name}' in deps, f"{name} is no longer a dependency: drop its filter and pip check excuse"
+        assert f"requires {name}, which is not installed" in runs, f"pip check would fail on the left-out {name}"
+    assert "pip check" in runs
+
+
+def test_the_docker_check_is_a_make_target_outside_the_tests() -> None:
+    text = (ROOT / "Makefile").read_text()
+    match = re.search(r"^docker-check:.*\n\t(.*)\n", text, flags=re.MULTILINE)
+    assert match and match.group(1).strip() == ".ci/docker-check"
+    assert re.search(r"^\.PHONY:.*\bdocker-check\b", text, flags=re.MULTILINE)
+    test_target = re.search(r"^test:(.*)\n((?:\t.*\n)+)", text, flags=re.MULTILINE)
+    assert test_target and "docker" not in test_target.group(0), "the docker check is too heavy for `make test`"
+    script = ROOT / ".ci" / "docker-check"
+    assert os.access(script, os.X_OK), ".ci/docker-check must be executable"
+    bash = shutil.which("bash")
+    if bash:
+        syntax = subprocess.run([bash, "-n", str(script)], capture_output=True, text=True, timeout=30)
+        assert syntax.returncode == 0, syntax.stderr
 
 
 def test_copied_paths_exist_and_are_not_ignored() -> None:
     ignored = {line.strip() for line in (ROOT / ".dockerignore").read_text().splitlines()
                if line.strip() and not line.startswith("#")}
-    assert {".git", ".venv", "hcrmp-home"} <= ignored
+    assert {".git", ".venv", "hcrmp-home", "**/*.so"} <= ignored  # *.so: a kernel built on the host
     git = shutil.which("git")
     for args in _one("COPY"):
-        *sources, _dest = args.split()
+        *sources, _dest = [a for a in args.split() if not a.startswith("--")]
+        if "--from=" in args:  # from another stage, not the build context
+            continue
         for src in sources:
             assert (ROOT / src).exists(), f"COPY {src}: no such path in the repository"
             assert src not in ignored, f"COPY {src}: excluded by .dockerignore"

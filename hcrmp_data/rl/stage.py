@@ -55,9 +55,9 @@ if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 CHECKPOINT_FORMAT = 2  # 2: policy/checkpoint.json (1 had policy/manifest.json, which store scans took for an artifact)
-CHECKPOINT_IMPL = 3  # bump when training writes other bytes for the same config (3: comfort scale 0.01)
+CHECKPOINT_IMPL = 4  # bump when training writes other bytes for the same config (4: efficiency peaks at the limit)
 EVAL_FORMAT = 1
-EVAL_IMPL = 3  # bump when evaluation writes other rows for the same inputs (3: comfort scale 0.01)
+EVAL_IMPL = 4  # bump when evaluation writes other rows for the same inputs (4: efficiency peaks at the speed limit)
 HINTS_FORMAT = 1  # the hints artifact format this stage reads
 EVAL_RUN_SEED = 20_240_501  # the SCM draws of evaluation: the same for every method (paired comparisons)
 EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training seeds never do

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 ROLLOUT_KIND = "rollout"
 FORMAT_VERSION = 1  # tables episodes, steps, agents, conditions as in rollout/schemas.py
-IMPL_VERSION = 3  # bump when this stage writes other rows for the same config (3: comfort scale 0.01)
+IMPL_VERSION = 4  # bump when this stage writes other rows for the same config (4: efficiency peaks at the speed limit)
 COMMAND = "hcrmp-data rollout"
 
 

@@ -7,8 +7,8 @@ an error, never a silent zero). Components per 0.1 s step:
     safety      -10 on collision or leaving the road (terminal), else -0.1 * risk, where
                 risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane
                 or, where the ego's lane ends (merging's acceleration lane), for that end, whichever is larger
-    efficiency  0.1 * progress along the road / (speed limit * dt), in [-0.1, 0.1], minus a time cost
-                of 0.02 (zero at a fifth of the speed limit); +1 on success
+    efficiency  0.1 * min(p, 2 - p) with p = progress along the road / (speed limit * dt), clipped at
+                -0.1 (its peak 0.1 is at the speed limit), minus a time cost of 0.02; +1 on success
     comfort     -0.01 * min(1, (a_long / 3)^2 + (jerk / 10)^2 + (a_lat / 3)^2), units m/s^2 and m/s^3
 
 The scales are chosen so that each term ranks behaviours the way a driver would:
@@ -19,6 +19,10 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
   jerk, which saturates the comfort term; at the efficiency term's own size it made every driving step
   cost about what it earned, while a car standing still pays nothing (no acceleration, no jerk), and
   standing still became the optimum (docs/rl.md, "Learning to drive").
+* Speeding does not pay: progress beyond the speed limit earns less, as much less as it is faster
+  (a tent, as CARLA agents' target-speed terms). With progress merely capped at the limit a faster car
+  lost nothing and reached the goal sooner, and trained policies drove 30-35 m/s on 25 m/s roads into
+  the traffic ahead.
 * Time costs: without the time cost a car standing still until the time limit pays nothing, and under
   a noisy policy that beats driving, which risks the terminal penalty. With it standing still costs
   0.02 per step, at most 0.02 / (1 - gamma) = 2 discounted at gamma 0.99: still far less than a crash,
@@ -77,7 +81,8 @@ def components(*, collided: bool, off_road: bool, success: bool, risk: float, pr
                speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
     """The three reward components of one step (see module docstring for the definitions)."""
     safety = -TERMINAL_PENALTY if (collided or off_road) else -0.1 * risk
-    efficiency = max(-0.1, min(0.1, 0.1 * progress / (speed_limit * dt))) - TIME_COST + (1.0 if success else 0.0)
+    share = progress / (speed_limit * dt)  # 1.0 = driving at the speed limit
+    efficiency = max(-0.1, 0.1 * min(share, 2.0 - share)) - TIME_COST + (1.0 if success else 0.0)
     effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
     comfort = -COMFORT_SCALE * min(1.0, effort)
     return {"safety": safety, "efficiency": efficiency, "comfort": comfort}

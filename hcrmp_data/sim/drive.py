@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.seeding import derive_seed
@@ -52,6 +53,21 @@ def episode_seeds(seed: int, episodes: int) -> list[int]:
     return [derive_seed(seed, "drive", i) for i in range(episodes)]
 
 
+def play_episode(env: Any, act: Callable[[Any], Any], **reset: Any) -> tuple[dict, int]:
+    """Reset ``env`` with ``reset`` (``seed=`` or ``options=``), act until the episode ends.
+
+    Returns the last step's info (``outcome``, ``metrics``) and the number of steps taken. The one
+    episode loop of every policy that is not learning (``drive``, the learn bench's references).
+    """
+    obs, _ = env.reset(**reset)
+    steps, done, info = 0, False, {}
+    while not done:
+        obs, _, terminated, truncated, info = env.step(act(obs))
+        steps += 1
+        done = terminated or truncated
+    return info, steps
+
+
 def run_cell(cell: DriveCell) -> dict:
     """Run one cell's episodes in this process; returns its table row and per-episode metrics."""
     import numpy as np
@@ -64,17 +80,14 @@ def run_cell(cell: DriveCell) -> dict:
     action_rng = np.random.default_rng(derive_seed(cell.seed, "random-policy", cell.scenario, cell.density))
     episodes = []
     try:
+        if cell.policy == "scripted":
+            act = driver
+        else:
+            def act(_obs: Any) -> Any:
+                return action_rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
         for ep_seed in episode_seeds(cell.seed, cell.episodes):
-            obs, _ = env.reset(seed=ep_seed)
             driver.reset()
-            done = False
-            while not done:
-                if cell.policy == "scripted":
-                    action = driver(obs)
-                else:
-                    action = action_rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
-                obs, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
+            info, _ = play_episode(env, act, seed=ep_seed)
             episodes.append({"seed": ep_seed, "outcome": info["outcome"], **info["metrics"]})
     finally:
         env.close()

@@ -91,6 +91,7 @@ def run_reference_task(task: ReferenceTask) -> dict[str, Any]:
     "wall_s"}``; ``wall_s`` is this process's wall time for the episodes (env start included).
     """
     from hcrmp_data.rollout.worker import pin_env_threads
+    from hcrmp_data.sim.drive import play_episode
     from hcrmp_data.sim.registration import make_env
     from hcrmp_data.sim.scenarios import make_plan
 
@@ -101,13 +102,8 @@ def run_reference_task(task: ReferenceTask) -> dict[str, Any]:
     episodes = []
     try:
         for j, (seed, density) in enumerate(task.plans):
-            obs, _ = env.reset(options={"plan": make_plan(task.scenario, density, int(seed))})
             policy.reset()
-            steps, done, info = 0, False, {}
-            while not done:
-                obs, _, terminated, truncated, info = env.step(policy(obs))
-                steps += 1
-                done = terminated or truncated
+            info, steps = play_episode(env, policy, options={"plan": make_plan(task.scenario, density, int(seed))})
             episodes.append({"episode": j, "seed": int(seed), "density": density, "outcome": info["outcome"],
                              "steps": steps, **{k: float(v) for k, v in info["metrics"].items()}})
     finally:

@@ -35,30 +35,27 @@ WORKDIR /opt/hcrmp
 # Dependencies first (this layer is reused while only the code changes). torch alone, the +cpu build, from
 # TORCH_INDEX_URL (another index, or a wheel folder in pip's configuration, where the CPU index is out of reach);
 # it satisfies constraints.txt's torch==2.13.0, so the second install keeps it. The rest are pyproject's own
-# dependency list (read, not copied here, so the two cannot drift), pinned by constraints.txt, less
-# eclipse-sumo: it brings netconvert (470 MB) to rebuild the shipped networks, which the image never does.
+# dependency list (read, not copied here, so the two cannot drift), pinned by constraints.txt; no extras.
 ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 COPY constraints.txt pyproject.toml ./
 RUN pip install --index-url "$TORCH_INDEX_URL" torch==2.13.0+cpu \
     && python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\\n')" \
-        | grep -v '^eclipse-sumo' > /tmp/requirements.txt \
+        > /tmp/requirements.txt \
     && pip install -c constraints.txt -r /tmp/requirements.txt
 
-# Never loaded by the main job (about 420 MB): the packages' own test suites; torch's C++ tests, test programs and
-# headers (for building extensions); the symbol tables of torch's two big libraries (their dynamic symbols stay,
-# only C++ stack traces lose names). torch_shm_manager stays: `import torch` looks for it.
+# Never loaded by the main job (about 570 MB): the packages' own test suites; torch's C++ tests, test programs and
+# headers (for building extensions); the symbol tables of the shared libraries (their dynamic symbols stay, only
+# native stack traces lose names). torch_shm_manager stays: `import torch` looks for it.
 RUN site="$(python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
     && find "$site" -type d -name tests -prune -exec rm -r {} + \
     && rm -r "$site/torch/test" "$site/torch/include" \
     && find "$site/torch/bin" -type f ! -name torch_shm_manager -delete \
-    && strip --strip-unneeded "$site/torch/lib/libtorch_cpu.so" "$site/torch/lib/libtorch_python.so"
+    && find "$site" -type f -name '*.so*' -exec strip --strip-unneeded {} +
 
 COPY README.md ./
 COPY hcrmp_data ./hcrmp_data
-# pip check, less the one requirement left out on purpose (above)
 RUN pip install -c constraints.txt --no-deps . \
-    && broken="$(pip check | grep -v -e '^No broken requirements' -e 'requires eclipse-sumo, which is not installed' || true)" \
-    && if [ -n "$broken" ]; then echo "$broken"; exit 1; fi
+    && pip check
 
 # The C kernels must have compiled: the install skips them silently when it cannot, and the image would run
 # the slower Python kernels. -I: the installed package, not the source folder in the working directory.

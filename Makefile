@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml constraints.txt hcrmp_data/sim/_native.c
 	$(BIN)/pip install -q --upgrade pip
 	# torch first and pinned: the local CPU build, never a multi-GB CUDA download
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray,minari,tensorboard]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev,networks,ray,minari,tensorboard]'
 	touch $(STAMP)
 
 repro: $(STAMP)  ## the main job: the smoke reproduction (every stage and method, small budgets) and its report

@@ -176,15 +176,19 @@ def test_only_the_main_dependencies_are_installed() -> None:
     assert "['project']['dependencies']" in runs, "the requirements must be read from pyproject.toml"
 
 
-def test_left_out_requirements_are_excused_in_pip_check_and_still_exist() -> None:
+def test_every_main_dependency_is_installed_and_pip_check_passes_plainly() -> None:
     runs = " ".join(_one("RUN", _build()))
-    left_out = re.findall(r"grep -v '\^([A-Za-z0-9_.-]+)'", runs)
+    assert not re.search(r"grep -v '\^[A-Za-z]", runs), "no main dependency may be filtered out of the image"
+    assert re.search(r"&& pip check(\s|$)", runs) and "grep -v -e" not in runs, "pip check must pass with no excuse"
+
+
+def test_netconvert_is_an_extra_that_make_installs() -> None:
     text = (ROOT / "pyproject.toml").read_text()
     deps = text.split("dependencies = [", 1)[1].split("]", 1)[0]
-    for name in left_out:
-        assert f'"{name}' in deps, f"{name} is no longer a dependency: drop its filter and pip check excuse"
-        assert f"requires {name}, which is not installed" in runs, f"pip check would fail on the left-out {name}"
-    assert "pip check" in runs
+    assert "eclipse-sumo" not in deps, "eclipse-sumo (470 MB) only rebuilds the networks: keep it out of the main list"
+    assert re.search(r'^networks = \["eclipse-sumo==', text, re.M), "the networks extra must bring netconvert"
+    assert re.search(r"pip install .*\.\[[^]]*networks", (ROOT / "Makefile").read_text()), \
+        "make's venv must install the networks extra, or `make networks` has no netconvert"
 
 
 def test_the_docker_check_is_a_make_target_outside_the_tests() -> None:

@@ -34,7 +34,7 @@ def _netconvert() -> str:
     local = Path(sys.executable).with_name("netconvert")
     found = str(local) if local.exists() else shutil.which("netconvert")
     if not found:
-        raise SimulationError("netconvert not found: `pip install eclipse-sumo==1.28.0` provides it")
+        raise SimulationError("netconvert not found: `pip install -e .[networks]` (eclipse-sumo) provides it")
     return found
 
 

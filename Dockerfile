@@ -43,14 +43,17 @@ RUN pip install --index-url "$TORCH_INDEX_URL" torch==2.13.0+cpu \
         > /tmp/requirements.txt \
     && pip install -c constraints.txt -r /tmp/requirements.txt
 
-# Never loaded by the main job (about 570 MB): the packages' own test suites; torch's C++ tests, test programs and
-# headers (for building extensions); the symbol tables of the shared libraries (their dynamic symbols stay, only
-# native stack traces lose names). torch_shm_manager stays: `import torch` looks for it.
+# Never loaded by the main job (about 500 MB): the packages' own test suites; torch's C++ tests, test programs and
+# headers, and pyarrow's headers (for building extensions); SUMO's translation sources (gettext .po, compiled into
+# the locale files that stay); the symbol tables of the shared libraries (their dynamic symbols stay, only native
+# stack traces lose names). The libraries auditwheel vendored into `*.libs` folders keep theirs: patchelf rewrote
+# them, and strip breaks such files ("ELF load command address/offset not page-aligned" on import).
+# torch_shm_manager stays: `import torch` looks for it.
 RUN site="$(python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
     && find "$site" -type d -name tests -prune -exec rm -r {} + \
-    && rm -r "$site/torch/test" "$site/torch/include" \
+    && rm -r "$site/torch/test" "$site/torch/include" "$site/pyarrow/include" "$site/sumo_data/data/po" \
     && find "$site/torch/bin" -type f ! -name torch_shm_manager -delete \
-    && find "$site" -type f -name '*.so*' -exec strip --strip-unneeded {} +
+    && find "$site" -type f -name '*.so*' ! -path '*.libs/*' -exec strip --strip-unneeded {} +
 
 COPY README.md ./
 COPY hcrmp_data ./hcrmp_data
@@ -58,10 +61,14 @@ RUN pip install -c constraints.txt --no-deps . \
     && pip check
 
 # The C kernels must have compiled: the install skips them silently when it cannot, and the image would run
-# the slower Python kernels. -I: the installed package, not the source folder in the working directory.
-RUN python -I -c "from hcrmp_data.sim import native; raise SystemExit(native.kernels() != 'c')" || { \
+# the slower Python kernels. -I: the installed package, not the source folder in the working directory. Exit 3
+# means the kernels are missing; any other failure is an import error, printed above.
+RUN python -I -c "from hcrmp_data.sim import native; raise SystemExit(0 if native.kernels() == 'c' else 3)" || { \
+        status=$?; \
         include="$(python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"; \
-        if [ ! -f "$include/Python.h" ]; then \
+        if [ "$status" != 3 ]; then \
+            echo "hcrmp_data.sim.native does not import: see the traceback above"; \
+        elif [ ! -f "$include/Python.h" ]; then \
             echo "C kernels not built: no Python.h in $include: install the Python headers (python3-dev on Debian)"; \
         elif ! command -v gcc >/dev/null; then \
             echo "C kernels not built: no C compiler: install gcc"; \

@@ -31,7 +31,8 @@ import numpy as np
 import torch
 
 from hcrmp_data.rl.networks import NetworkConfig
-from hcrmp_data.rl.ppo import PPOConfig, evaluate, train
+from hcrmp_data.rl.policy import evaluate
+from hcrmp_data.rl.ppo import PPOConfig, train
 
 ENV_ID = "Pendulum-v1"
 FLOOR = -250.0

@@ -3,7 +3,7 @@
 What is timed, per run, each run in its own spawned process (libsumo: one simulation per process;
 this parent never imports it), ``--updates`` PPO updates of n_envs x n_steps (4 x 256) env steps:
 
-* ``ours-ppo``: ``rl.stage.train_checkpoint`` itself, i.e. what ``hcrmp-data train --method ppo``
+* ``ours-ppo``: ``rl.train_stage.train_checkpoint`` itself, i.e. what ``hcrmp-data train --method ppo``
   does: DEFAULT_PPO as ``resolve_ppo`` resolves it (today 4 envs in async spawned workers, n_steps 256,
   minibatch 256, 10 epochs, lr 3e-4 annealed, reward normalisation, Beta policy, GRU 64 over J = 4
   frames, tanh trunks [64, 64], 1 critic, one torch thread), a checkpoint written after every update.
@@ -54,8 +54,7 @@ from pathlib import Path
 from queue import Empty
 from typing import Any
 
-from hcrmp_data.rl.config import SCENARIOS
-from hcrmp_data.rollout.config import DENSITIES  # the rollout's densities: the hints need one
+from hcrmp_data.names import DENSITIES, SCENARIOS  # a fixed density: the hints' rollout needs one
 
 ROLLOUT_EPISODES = 10  # the smoke profile's rollout budget per cell
 FIGURES = ("steps_per_s", "end_to_end_steps_per_s")  # env steps/s: collection + update; end to end
@@ -93,7 +92,7 @@ def train_config(method: str, scenario: str, density: str, steps: int) -> Any:
 def run_ours(home: str, method: str, scenario: str, density: str, steps: int, hints: str | None,
              queue: Any) -> None:
     import hcrmp_data.rl.ppo  # noqa: F401  (torch imported before the clock starts, as on SB3's side)
-    from hcrmp_data.rl.stage import train_checkpoint
+    from hcrmp_data.rl.train_stage import train_checkpoint
 
     rows: list[tuple[Any, float]] = []  # (curve row, when it was reported)
     t0 = time.perf_counter()
@@ -172,7 +171,7 @@ def run_sb3(home: str, scenario: str, density: str, steps: int, cfg: dict[str, A
 
 def resolved_ppo(method: str, scenario: str, density: str, steps: int) -> Any:
     from hcrmp_data.rl.methods import get_method
-    from hcrmp_data.rl.stage import resolve_ppo
+    from hcrmp_data.rl.train_stage import resolve_ppo
 
     return resolve_ppo(train_config(method, scenario, density, steps), get_method(method))
 
@@ -230,6 +229,7 @@ def main() -> None:
     parser.add_argument("--scenario", choices=SCENARIOS, default="overtaking")
     parser.add_argument("--density", choices=DENSITIES, default="medium")
     parser.add_argument("--out", default=None, help="also write the JSON summary here")
+    parser.add_argument("--no-sb3", action="store_true", help="time ours only (no ratios), e.g. for bench_train_ab.py")
     args = parser.parse_args()
     load_before = os.getloadavg()
     cell = (args.scenario, args.density)
@@ -245,14 +245,15 @@ def main() -> None:
         results: dict[str, list[dict[str, Any]]] = {"ours-ppo": [], "sb3": [], "ours-hcrmp": []}
         for r in range(args.rounds):  # alternating, so a load change on a shared machine hits every side
             results["ours-ppo"].append(spawn(run_ours, fresh_home(base, root, f"ppo-{r}"), "ppo", *cell, steps, None))
-            results["sb3"].append(spawn(run_sb3, fresh_home(base, root, f"sb3-{r}"), *cell, steps, sb3))
+            if not args.no_sb3:
+                results["sb3"].append(spawn(run_sb3, fresh_home(base, root, f"sb3-{r}"), *cell, steps, sb3))
             results["ours-hcrmp"].append(spawn(run_ours, fresh_home(base, root, f"hcrmp-{r}"), "hcrmp", *cell,
                                                steps, hints["hints"]))
     finally:
         shutil.rmtree(root, ignore_errors=True)
     assert "libsumo" not in sys.modules, "libsumo ran in the benchmark's parent"
-    runs = {name: summarise(rs) for name, rs in results.items()}
-    ratios = {f"{ours}/sb3": {**{key: runs[ours][key] / runs["sb3"][key] for key in FIGURES},
+    runs = {name: summarise(rs) for name, rs in results.items() if rs}
+    ratios = {} if args.no_sb3 else {f"{ours}/sb3": {**{key: runs[ours][key] / runs["sb3"][key] for key in FIGURES},
                               "per_round_steps_per_s": [a["steps_per_s"] / b["steps_per_s"]
                                                         for a, b in zip(results[ours], results["sb3"], strict=True)]}
               for ours in ("ours-ppo", "ours-hcrmp")}

@@ -28,8 +28,8 @@ def main() -> None:
     from hcrmp_data.hints.gen import gen_hints
     from hcrmp_data.hints.report import replay_report
     from hcrmp_data.kb.build import build_kb
+    from hcrmp_data.names import DENSITIES, SCENARIOS
     from hcrmp_data.rollout import RolloutConfig, build_rollout
-    from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS
 
     home = args.home or tempfile.mkdtemp(prefix="hcrmp-coverage-")
     t0 = time.perf_counter()

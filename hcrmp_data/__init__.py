@@ -44,7 +44,7 @@ def load_policy(ref: str, home: str | None = None) -> Any:
     """The trained policy network of a checkpoint artifact, by id (under the home) or by path, in eval mode."""
     from pathlib import Path
 
-    from hcrmp_data.rl.ppo import load_policy as _load
+    from hcrmp_data.rl.policy import load_policy as _load
     from hcrmp_data.store import open_artifact
 
     path = Path(ref)

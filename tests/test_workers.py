@@ -51,7 +51,8 @@ def late(flag):
 def main(kind, flag):
     ctx = mp.get_context("spawn")
     if kind == "pool":
-        pid = workers.spawn_pool(1).submit(os.getpid).result()
+        pool = workers.spawn_pool(1)  # held: an unreferenced executor shuts down and its worker exits
+        pid = pool.submit(os.getpid).result()
     else:
         ready = ctx.Event()
         proc = ctx.Process(target=globals()[kind], args=(flag if kind == "late" else ready,))

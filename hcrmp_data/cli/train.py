@@ -54,7 +54,7 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
 
     from hcrmp_data.config import from_dict
     from hcrmp_data.rl.methods import get_method
-    from hcrmp_data.rl.stage import train_checkpoint, train_spec
+    from hcrmp_data.rl.train_stage import train_checkpoint, train_spec
 
     data = dataclasses.asdict(config)
     for key, value in (("method", method), ("scenario", scenario), ("density", density), ("steps", steps),
@@ -121,7 +121,8 @@ def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], epi
     """
     import dataclasses
 
-    from hcrmp_data.rl.stage import evaluate_checkpoints, metrics_markdown
+    from hcrmp_data.rl.eval_stage import evaluate_checkpoints
+    from hcrmp_data.rl.outputs import metrics_markdown
 
     values = {"episodes": episodes, "scenario": scenario, "density": density}
     config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})

@@ -89,8 +89,8 @@ class _Partition:
             self._out = (np.empty((1, k), dtype=np.float32), np.empty((1, k), dtype=np.int64))
         dist, idx = self._out
         query = np.ascontiguousarray(q.reshape(1, self.dim))
-        # the low-level call into preallocated buffers: a fallback search is ~50 us, the wrapper's
-        # allocations and checks were 10% of it
+        # the low-level call into preallocated buffers: a fallback search is ~50 us, and the wrapper's
+        # allocations and checks would be 10% of it
         self.hnsw.search_c(1, faiss.swig_ptr(query), k, faiss.swig_ptr(dist), faiss.swig_ptr(idx))
         best_pos, best_d2 = -1, np.inf
         positions = self.positions

@@ -137,7 +137,7 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
     from hcrmp_data.kb.build import build_kb
     from hcrmp_data.pipelines.report import build_report
     from hcrmp_data.rl.methods import get_method
-    from hcrmp_data.rl.stage import resolve_ppo
+    from hcrmp_data.rl.train_stage import resolve_ppo
     from hcrmp_data.rollout import build_rollout
     from hcrmp_data.store import Store
 
@@ -239,7 +239,7 @@ def run_profile(home: str | Path, profile: Profile, progress: Progress | None = 
 def train_task(home: str, train: TrainConfig, hints: str | None, workers: int | None,
                progress: Callable[[Any, dict[str, float]], None] | None) -> tuple[str, bool]:
     """One training run (an engine task): the checkpoint's id and whether this task built it."""
-    from hcrmp_data.rl.stage import train_checkpoint
+    from hcrmp_data.rl.train_stage import train_checkpoint
 
     result = train_checkpoint(home, train, hints, workers=workers, progress=progress)
     return result.artifact.id, result.created
@@ -248,7 +248,7 @@ def train_task(home: str, train: TrainConfig, hints: str | None, workers: int | 
 def eval_task(home: str, refs: list[str], config: EvalConfig, workers: int,
               replay: list[str]) -> tuple[str, bool]:
     """One cell's evaluation (an engine task): the eval artifact's id and whether this task built it."""
-    from hcrmp_data.rl.stage import evaluate_checkpoints
+    from hcrmp_data.rl.eval_stage import evaluate_checkpoints
 
     result = evaluate_checkpoints(home, refs, config, workers=workers, replay_hints=replay)
     return result.artifact.id, result.created

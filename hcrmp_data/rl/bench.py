@@ -2,7 +2,7 @@
 
 For every cell (scenario x density) and training seed, each method trains with the train stage's
 shared PPO config (``TrainConfig`` + ``DEFAULT_PPO``, ``--set`` overrides) and is evaluated on the
-fixed, paired evaluation plans (``stage.eval_seeds``); the ``scripted``, ``zero`` and ``brake``
+fixed, paired evaluation plans (``eval_stage.eval_seeds``); the ``scripted``, ``zero`` and ``brake``
 reference policies (``sim.reference_policies``) drive the very same plans. Everything goes through
 the stages' library functions, so each piece is a store artifact found again on a rerun:
 
@@ -249,7 +249,7 @@ class Run:
 
 def check_ppo(config: LearnBenchConfig) -> None:
     """Resolve each method's PPO config once, so a bad ``--set ppo.KEY`` fails before anything is built."""
-    from hcrmp_data.rl.stage import resolve_ppo
+    from hcrmp_data.rl.train_stage import resolve_ppo
 
     for name in config.methods:
         resolve_ppo(config.run_config(name, config.cells[0], config.seeds[0]), get_method(name))
@@ -257,7 +257,7 @@ def check_ppo(config: LearnBenchConfig) -> None:
 
 def plan_runs(config: LearnBenchConfig, inputs: Inputs) -> list[Run]:
     """Every (cell, method, seed) run, validated (PPO keys, hints) before anything trains."""
-    from hcrmp_data.rl.stage import resolve_ppo
+    from hcrmp_data.rl.train_stage import resolve_ppo
 
     runs = []
     for cell in config.cells:
@@ -403,7 +403,8 @@ def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run]
 def reference_rows(home: str | Path, config: LearnBenchConfig, progress: LearnProgress) -> list[dict[str, Any]]:
     """The scripted, zero and brake rows of every cell, on the evaluation's own plans."""
     from hcrmp_data.paths import logs_dir, resolve_home
-    from hcrmp_data.rl.stage import bootstrap_ci, eval_seeds
+    from hcrmp_data.rl.eval_stage import eval_seeds
+    from hcrmp_data.rl.stats import bootstrap_ci
     from hcrmp_data.seeding import derive_seed
     from hcrmp_data.sim.reference_policies import REFERENCE_POLICIES, ReferenceTask, run_references
 

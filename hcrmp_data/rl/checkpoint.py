@@ -3,7 +3,7 @@
 A checkpoint is a directory::
 
     manifest.json          format, format_version, sha256 of every other file (checked on load);
-                           ``checkpoint.json`` instead inside a store artifact (``rl.stage``), whose
+                           ``checkpoint.json`` instead inside a store artifact (``rl.train_stage``), whose
                            ``manifest.json`` names are the store's (its directory scan takes every one)
     config.json            the training config, as written by ``dataclasses.asdict``
     model.safetensors      the ActorCritic state_dict

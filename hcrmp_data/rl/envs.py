@@ -4,7 +4,7 @@
 
 * **Episodes.** It owns the episode seeds: ``reset(seed=s)`` seeds its stream ``rng(s, "episodes")``
   and every episode (including the vector env's autoresets) draws its plan seed from it, in
-  [0, 2**31). Evaluation seeds are >= 2**31 (``rl.stage.eval_seeds``), so the two never overlap.
+  [0, 2**31). Evaluation seeds are >= 2**31 (``rl.eval_stage.eval_seeds``), so the two never overlap.
   The density of an episode is the asked one, a uniform draw for ``mixed``, or the curriculum's
   (``methods.curriculum_density`` of the share of the budget spent: all envs step in lockstep, so
   ``local steps * n_envs`` is the run's env-step count, whatever the worker count).
@@ -361,39 +361,12 @@ class SemanticReward(gym.vector.VectorWrapper):
         return obs, reward, terminated, truncated, infos
 
 
-class OneEnvVector(gym.vector.SyncVectorEnv):
-    """Gymnasium's ``SyncVectorEnv`` of one env in ``SAME_STEP`` mode, with a lean ``step``.
-
-    The same returns and infos as ``SyncVectorEnv.step`` (``tests/rl/test_fast_paths.py``), without the
-    per-env loop's generic action splitting, observation batching and deep copy: with one env and a
-    learner in the same process (``in_process``) that batching was a measurable share of each step.
-    """
-
-    def step(self, actions: Any):  # noqa: ANN201
-        if (self.num_envs != 1 or self.autoreset_mode != gym.vector.AutoresetMode.SAME_STEP
-                or not isinstance(self.single_observation_space, gym.spaces.Box)):
-            return super().step(actions)
-        env = self.envs[0]
-        obs, reward, terminated, truncated, info = env.step(actions[0])
-        infos: dict[str, Any] = {}
-        if terminated or truncated:
-            infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, 0)
-            obs, info = env.reset()
-        infos = self._add_info(infos, info, 0)
-        self._env_obs[0] = obs
-        self._observations[0] = obs
-        self._rewards[0], self._terminations[0], self._truncations[0] = reward, terminated, truncated
-        self._autoreset_envs = self._terminations | self._truncations
-        return (self._observations.copy(), self._rewards.copy(), self._terminations.copy(),
-                self._truncations.copy(), infos)
-
-
 def make_worker_envs(fns: Sequence[Callable[[], gym.Env]], workers: int | None = None, semantic: str | None = None,
                      in_process: bool = False) -> gym.vector.VectorEnv:
     """One spawned process per env (libsumo), at most ``workers`` simulating at once (SAME_STEP autoreset).
 
     ``in_process`` (one env only) keeps the env in the calling process, which must itself be a spawned
-    worker (a one-env run moves the learner there, ``rl.stage``): libsumo never runs in the parent.
+    worker (a one-env run moves the learner there, ``rl.train_stage``): libsumo never runs in the parent.
     """
     n = len(fns)
     if in_process:
@@ -403,7 +376,7 @@ def make_worker_envs(fns: Sequence[Callable[[], gym.Env]], workers: int | None =
             raise ConfigError("in_process envs: only one env, and only inside a spawned worker process")
         from gymnasium.vector import AutoresetMode
 
-        sync: gym.vector.VectorEnv = OneEnvVector(list(fns), autoreset_mode=AutoresetMode.SAME_STEP)
+        sync: gym.vector.VectorEnv = gym.vector.SyncVectorEnv(list(fns), autoreset_mode=AutoresetMode.SAME_STEP)
         return SemanticReward(sync, semantic) if semantic is not None else sync
     workers = n if workers is None else int(workers)
     if workers < 1:
@@ -422,5 +395,5 @@ def make_worker_envs(fns: Sequence[Callable[[], gym.Env]], workers: int | None =
     return envs
 
 
-__all__ = ["EnvSpec", "HintEnv", "HintSource", "OneEnvVector", "SemanticReward", "env_fns",
+__all__ = ["EnvSpec", "HintEnv", "HintSource", "SemanticReward", "env_fns",
            "equal_fallback_rows", "make_learner_env", "make_worker_envs"]

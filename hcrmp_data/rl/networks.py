@@ -78,22 +78,14 @@ class FrameEncoder(nn.Module):
         for width in cfg.hidden_sizes:
             layers += [_init(nn.Linear(in_dim, width), math.sqrt(2), cfg.ortho_init), act()]
             in_dim = width
-        self.mlp = nn.Sequential(*layers)  # kept as the parameters' home (state_dict keys mlp.0, mlp.2, ...)
-        self._linears: list[nn.Linear] = [m for m in layers if isinstance(m, nn.Linear)]  # not a ModuleList
-        self._tanh = cfg.activation == "tanh"
+        self.mlp = nn.Sequential(*layers)
         self.gru = nn.GRU(in_dim, cfg.gru_size, batch_first=True) if cfg.gru_size else None
         self.out_dim = cfg.gru_size or in_dim
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        # ``self.mlp``'s arithmetic (linear, activation, ...) without nn.Module's per-layer dispatch: this runs
-        # on every env step, where that dispatch cost more than the tiny matmuls (same ops, same bits)
-        x = frames.flatten(1) if self.gru is None else frames
-        act = torch.tanh if self._tanh else torch.relu
-        for layer in self._linears:
-            x = act(F.linear(x, layer.weight, layer.bias))
         if self.gru is None:
-            return x
-        _, h_last = self.gru(x)  # h_last: [1, B, gru_size]
+            return self.mlp(frames.flatten(1))
+        _, h_last = self.gru(self.mlp(frames))  # h_last: [1, B, gru_size]
         return h_last[0]
 
 
@@ -137,49 +129,41 @@ class ActorCritic(nn.Module):
         return len(self.critic_heads)
 
     def _alpha_beta(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        head = self.actor_head
-        raw = F.linear(self.actor_trunk.forward(frames), head.weight, head.bias)
-        alpha, beta = nn.functional.softplus(raw).add(1.0).chunk(2, dim=-1)
-        return alpha, beta
+        return F.softplus(self.actor_head(self.actor_trunk(frames))).add(1.0).chunk(2, dim=-1)
 
     def distribution(self, frames: torch.Tensor) -> Beta:
         """The policy over ``x`` in [0, 1]^act_dim for a batch of frame windows ``[B, J, obs_dim]``."""
         return Beta(*self._alpha_beta(frames), validate_args=False)
 
-    def concentration(self, frames: torch.Tensor) -> torch.Tensor:
-        """The Beta parameters stacked as torch's Beta stacks them, ``[B, A, 2]`` = (alpha, beta).
+    @staticmethod
+    def beta(concentration: torch.Tensor) -> Beta:
+        """The Beta of stacked ``(alpha, beta)`` pairs ``[..., A, 2]``, as ``draw`` returns them."""
+        return Beta(concentration[..., 0], concentration[..., 1], validate_args=False)
 
-        The input of ``beta_log_prob`` and ``beta_entropy``, the update's path: the same tensors and
-        ops as ``distribution(frames)`` (whose ``concentration1``/``concentration0`` these are), so the
-        same autograd graph, without building distribution objects for every minibatch.
-        """
+    def concentration(self, frames: torch.Tensor) -> torch.Tensor:
+        """The Beta parameters stacked ``[B, A, 2]`` = (alpha, beta), as collection stores them."""
         return torch.stack(self._alpha_beta(frames), -1)
 
     def act(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Collection's fast path, no grad: a clamped sample ``x`` and its log-density, ``([B, A], [B])``.
-
-        The same arithmetic as ``distribution(frames).sample().clamp(eps, 1 - eps)`` and ``log_prob``
-        (torch's Beta is a 2-component Dirichlet: same sampler call, same RNG draws, same formula),
-        without building the distribution objects on every env step; a test pins bitwise equality.
-        """
+        """A clamped sample ``x`` and its joint log-density, ``([B, A], [B])``."""
         x, conc = self.draw(frames)
-        return x, beta_log_prob(conc, x)
+        return x, self.log_prob(self.beta(conc), x)
 
     def draw(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``act`` without the log-density: the clamped sample ``x`` and the ``concentration`` it came from.
+        """A clamped sample ``x`` and the ``(alpha, beta)`` it came from, ``([B, A], [B, A, 2])``.
 
-        Collection scores the whole rollout at once afterwards (``beta_log_prob`` is elementwise, so
-        one call over ``[T, A, 2]`` gives each step's bits); the sampling itself must stay per step.
+        Collection stores the pair and scores the whole rollout at once afterwards (``log_prob`` is
+        elementwise, so one call over ``[T, N, A]`` gives each step's bits); only the sampling runs per step.
         """
-        conc = self.concentration(frames)
+        alpha, beta = self._alpha_beta(frames)
         eps = self.cfg.beta_eps
-        return torch._sample_dirichlet(conc).select(-1, 0).clamp(eps, 1.0 - eps), conc
+        x = Beta(alpha, beta, validate_args=False).sample().clamp(eps, 1.0 - eps)
+        return x, torch.stack((alpha, beta), -1)
 
     def values(self, frames: torch.Tensor) -> torch.Tensor:
         """Critic values ``[n_critics, B]``."""
         pairs = zip(self.critic_trunks, self.critic_heads, strict=True)
-        return torch.stack([F.linear(trunk.forward(frames), head.weight, head.bias).squeeze(-1)
-                            for trunk, head in pairs])
+        return torch.stack([head(trunk(frames)).squeeze(-1) for trunk, head in pairs])
 
     def sample(self, frames: torch.Tensor) -> torch.Tensor:
         """A clamped Beta sample ``x`` in [eps, 1-eps]: store and score this value, not the raw draw."""
@@ -190,31 +174,18 @@ class ActorCritic(nn.Module):
         """Deterministic ``x``: the Beta mean alpha / (alpha + beta), for evaluation."""
         return self.distribution(frames).mean
 
-    def log_prob(self, dist: Beta, x: torch.Tensor) -> torch.Tensor:
-        """Joint log-density of ``x`` over action dimensions, ``[B]``."""
+    @staticmethod
+    def log_prob(dist: Beta, x: torch.Tensor) -> torch.Tensor:
+        """Joint log-density of ``x`` over action dimensions, ``[...]``."""
         return dist.log_prob(x).sum(-1)
+
+    @staticmethod
+    def entropy(dist: Beta) -> torch.Tensor:
+        """Joint entropy over action dimensions, ``[...]``."""
+        return dist.entropy().sum(-1)
 
     def to_env_action(self, x: torch.Tensor) -> torch.Tensor:
         """Map ``x`` in [0, 1]^act_dim onto the action box."""
         return self.act_low + self.act_scale * x
 
 
-
-def beta_log_prob(conc: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``Beta(conc[..., 0], conc[..., 1]).log_prob(x).sum(-1)``: torch's Dirichlet formula, op for op."""
-    value = torch.stack([x, 1.0 - x], -1)
-    logp = torch.xlogy(conc - 1.0, value).sum(-1) + torch.lgamma(conc.sum(-1)) - torch.lgamma(conc).sum(-1)
-    return logp.sum(-1)
-
-
-def beta_entropy(conc: torch.Tensor) -> torch.Tensor:
-    """``Beta(conc[..., 0], conc[..., 1]).entropy().sum(-1)``: torch's Dirichlet formula, op for op."""
-    k = conc.size(-1)
-    a0 = conc.sum(-1)
-    entropy = (
-        torch.lgamma(conc).sum(-1)
-        - torch.lgamma(a0)
-        - (k - a0) * torch.digamma(a0)
-        - ((conc - 1.0) * torch.digamma(conc)).sum(-1)
-    )
-    return entropy.sum(-1)

@@ -1,32 +1,24 @@
 """Multi-critic PPO with a Beta policy: the HCRMP learner, readable top to bottom (CleanRL style).
 
-One critic per reward component, each with its own GAE (and its own truncation bootstrap); the
-actor follows the integrated advantage of the paper's Eq. 2,
+``train`` is a loop of named steps, each a function below it:
 
-    A_int = sum_i lambda_i * norm(A_i),
+    collect_rollout        T steps of N envs under the Beta policy, lambda stored with each step
+    critic_advantages      one GAE per critic (safety, efficiency, comfort): the A_i of Eq. 2
+    integrate_advantages   A_int = sum_i lambda_i A_i (Eq. 2), then standardised over the batch
+    update_policy          n_epochs of minibatches of the clipped objective (Eq. 3) + the value losses
+    curve_row              one row of the learning curve
 
-in the clipped objective of Eq. 3. ``lambda`` arrives per env step (fixed weights from the config,
-or a ``weight_fn``, which is where the Semantic Cache plugs in) and is stored with the transition.
-
-Scale rule: lambda weights the critics' advantages *on their rewards' own scale*, so ``A_int`` is
-the advantage of the lambda-weighted reward ``sum_i lambda_i r_i`` (GAE is linear in the rewards),
-and with ``normalize_advantage`` the integrated ``A_int`` is standardised over the rollout batch,
-as SB3 and CleanRL standardise a single advantage. A terminal penalty keeps the weight its size
-gives it, and a noisy small term (comfort) stays small. With ``normalize_reward`` every critic's
-reward is divided by one shared running scale, the standard deviation of the discounted return of
-the env's scalar reward (SB3's ``VecNormalize``, CleanRL's ``NormalizeReward``): the value targets
-stay near unit scale and the components keep their ratios. With one critic and lambda = 1 this is
-ordinary PPO with reward scaling.
+Equation numbers are those of the paper (``HCRMP-paper.tex``): Eq. 1 the discounted-return objective,
+Eq. 2 the integrated advantage, Eq. 3 the clipped surrogate. ``lambda`` arrives per env step (fixed
+weights from the config, or a ``weight_fn``, which is where the Semantic Cache plugs in). The scale
+rule of A_int and the reward normalisation are in ``rl.advantages``; with one critic and lambda = 1
+this is ordinary PPO with reward scaling.
 
 Collection uses a Gymnasium vector env in ``SAME_STEP`` autoreset mode: the step that ends an
 episode returns the next episode's first observation and puts the real last one in
-``info["final_obs"]``, whose value is bootstrapped on truncation (never on termination). There is
-no dummy autoreset step to mask. The networks see the last J observations per env; the window
-restarts (filled with the first observation) at every episode boundary.
-
-Component rewards come from ``info["rewards"]`` (a dict, one entry per name in
-``reward_components``; for an ending step, from ``info["final_info"]["rewards"]``). With no
-components configured there is one critic on the scalar reward: vanilla PPO.
+``info["final_obs"]``, whose value is bootstrapped on truncation (never on termination), so there is
+no dummy autoreset step to mask. Component rewards come from ``info["rewards"]`` (a dict, one entry
+per name in ``reward_components``; for an ending step, from ``info["final_info"]["rewards"]``).
 """
 
 from __future__ import annotations
@@ -45,17 +37,18 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from hcrmp_data import seeding
-from hcrmp_data.config import from_dict, to_dict
+from hcrmp_data.config import to_dict
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.rl.advantages import ReturnScale, check_weights, integrate_advantages
 from hcrmp_data.rl.checkpoint import (
-    CheckpointError,
     capture_rng,
     load_checkpoint,
     restore_rng,
     save_checkpoint,
 )
 from hcrmp_data.rl.gae import gae
-from hcrmp_data.rl.networks import ActorCritic, NetworkConfig, beta_entropy, beta_log_prob
+from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
+from hcrmp_data.rl.rollout_buffer import EnvCursor, RolloutBuffer, component_rewards, push_frame
 
 EnvFn = Callable[[], gym.Env]
 # (current observations [n_envs, obs_dim], the infos returned with them) -> lambda [n_envs, n_critics]
@@ -185,121 +178,11 @@ class TrainResult(NamedTuple):
     env_steps: int
 
 
-def check_weights(weights: NDArray[np.floating], where: str) -> None:
-    """lambda must be finite, >= 0 and sum to 1 per row (the paper's simplex constraint)."""
-    w = np.asarray(weights, dtype=np.float64)
-    if not np.isfinite(w).all() or (w < 0).any() or not np.allclose(w.sum(-1), 1.0, atol=1e-5):
-        raise ConfigError(f"{where}: weights must be finite, >= 0 and sum to 1 per step; got {w.tolist()}")
-
-
-def integrate_advantages(
-    advantages: NDArray[np.floating], weights: NDArray[np.floating], normalize: bool
-) -> NDArray[np.float64]:
-    """A_int = sum_i lambda_i * A_i over a batch (Eq. 2), per the module's scale rule.
-
-    Args:
-        advantages: ``[n_critics, B]`` per-critic advantages of one rollout batch, on their rewards' scale.
-        weights: ``[B, n_critics]`` lambda of each sample.
-        normalize: standardise the integrated advantage over the batch.
-    """
-    a_int = (np.asarray(weights, dtype=np.float64).T * np.asarray(advantages, dtype=np.float64)).sum(axis=0)
-    if normalize:
-        a_int = (a_int - a_int.mean()) / (a_int.std() + 1e-8)
-    return a_int
-
-
-class ReturnScale:
-    """The running std of the discounted return of the scalar reward, SB3's ``VecNormalize`` rule.
-
-    Each env keeps its discounted return ``G = gamma * G + r`` (reset after an episode ends); the
-    variance of every G seen so far is tracked with Chan's parallel update, one batch per rollout.
-    ``scale`` is what every critic's reward is divided by.
-    """
-
-    def __init__(self, n_envs: int, gamma: float) -> None:
-        self.gamma = gamma
-        self.returns = np.zeros(n_envs)
-        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
-
-    def update(self, rewards: NDArray[np.floating], dones: NDArray[np.bool_]) -> None:
-        """Fold one rollout's scalar rewards ``[T, N]`` and episode ends ``[T, N]`` into the statistics."""
-        seen = np.empty_like(np.asarray(rewards, dtype=np.float64))
-        for t in range(len(rewards)):
-            self.returns = self.returns * self.gamma + rewards[t]
-            seen[t] = self.returns
-            self.returns[dones[t]] = 0.0
-        batch_mean, batch_var, n = float(seen.mean()), float(seen.var()), seen.size
-        delta, total = batch_mean - self.mean, self.count + n
-        self.mean += delta * n / total
-        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
-        self.count = total
-
-    @property
-    def scale(self) -> float:
-        return math.sqrt(self.var + 1e-8)
-
-    def state(self) -> dict[str, Any]:
-        return {"returns": self.returns.tolist(), "mean": self.mean, "var": self.var, "count": self.count}
-
-    def load(self, state: dict[str, Any]) -> None:
-        self.returns = np.asarray(state["returns"], dtype=np.float64)
-        self.mean, self.var, self.count = float(state["mean"]), float(state["var"]), float(state["count"])
-
-
-def push_frame(window: NDArray[np.float32], obs: NDArray[Any], restart: NDArray[np.bool_]) -> None:
-    """Slide each env's window ``[n_envs, J, obs_dim]`` by one frame, in place; refill restarted envs."""
-    if window.shape[1] > 1:
-        window[:, :-1] = window[:, 1:]
-    window[:, -1] = obs
-    if restart.any():
-        window[restart] = obs[restart][:, None]
-
-
-def _clip_grad_norm(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
-    """``torch.nn.utils.clip_grad_norm_(parameters, max_norm)`` for CPU float tensors, op for op (same bits).
-
-    torch's version groups the tensors by device and dtype and checks foreach support on every call,
-    Python work that cost as much as the arithmetic on these small networks; this is its foreach path.
-    """
-    with torch.no_grad():
-        grads = [p.grad for p in parameters if p.grad is not None]
-        if not grads:
-            return
-        total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
-        torch._foreach_mul_(grads, torch.clamp(max_norm / (total_norm + 1e-6), max=1.0))
-
-
 def make_vector_env(env_fns: Sequence[EnvFn], kind: Literal["sync", "async"]) -> gym.vector.VectorEnv:
     """A vector env in SAME_STEP autoreset mode, which the collection loop relies on."""
     if kind == "async":
         return gym.vector.AsyncVectorEnv(list(env_fns), autoreset_mode=AutoresetMode.SAME_STEP)
     return gym.vector.SyncVectorEnv(list(env_fns), autoreset_mode=AutoresetMode.SAME_STEP)
-
-
-def _component_rewards(
-    infos: dict[str, Any], done: NDArray[np.bool_], reward: NDArray[np.floating], names: Sequence[str]
-) -> NDArray[np.float64]:
-    """Per-critic rewards ``[n_critics, n_envs]``: the scalar reward, or ``info["rewards"][name]``."""
-    if not names:
-        return np.asarray(reward, dtype=np.float64)[None]
-    out = np.empty((len(names), len(reward)), dtype=np.float64)
-    final = infos.get("final_info", {})
-    for i in range(len(reward)):
-        source = final if done[i] else infos
-        rewards = source.get("rewards")
-        if not isinstance(rewards, dict) or not source.get("_rewards", np.zeros(len(reward), bool))[i]:
-            raise ConfigError(
-                f"ppo.reward_components={list(names)}: env {i} returned no info['rewards'] dict; "
-                "the env must report each reward component, or set reward_components = []"
-            )
-        for c, name in enumerate(names):
-            if name not in rewards:
-                raise ConfigError(
-                    f"ppo.reward_components: {name!r} is not in info['rewards'] "
-                    f"(the env reports {sorted(k for k in rewards if not k.startswith('_'))})"
-                )
-            out[c, i] = rewards[name][i]
-    return out
 
 
 def train(
@@ -339,280 +222,321 @@ def train(
 
     envs = make_vector_env(env_fns, config.vector_env) if make_envs is None else make_envs(env_fns)
     try:
-        if getattr(envs, "autoreset_mode", AutoresetMode.SAME_STEP) != AutoresetMode.SAME_STEP:
-            raise ConfigError(f"make_envs built a vector env in {envs.autoreset_mode} mode; SAME_STEP is required")
-        obs_space, act_space = envs.single_observation_space, envs.single_action_space
-        if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-            raise ConfigError(f"env observation space must be a flat Box, got {obs_space}")
-        if not isinstance(act_space, gym.spaces.Box) or not (
-            np.isfinite(act_space.low).all() and np.isfinite(act_space.high).all()
-        ):
-            raise ConfigError(f"env action space must be a Box with finite bounds (Beta policy), got {act_space}")
-        obs_dim, act_dim, J = obs_space.shape[0], act_space.shape[0], config.network.frames
+        obs_dim, act_dim = _check_spaces(envs)
         T, N, C = config.n_steps, config.n_envs, config.n_critics
-
-        model = ActorCritic(
-            obs_dim,
-            torch.as_tensor(act_space.low, dtype=torch.float32),
-            torch.as_tensor(act_space.high, dtype=torch.float32),
-            C,
-            config.network,
-        )
-        parameters = list(model.parameters())
-        optimizer = torch.optim.Adam(parameters, lr=config.learning_rate, eps=config.adam_eps, foreach=True)
-        fixed_weights = np.broadcast_to(config.weights(), (N, C))
-        act_low, act_scale = model.act_low.numpy(), model.act_scale.numpy()
-
+        model = ActorCritic(obs_dim, torch.as_tensor(envs.single_action_space.low, dtype=torch.float32),
+                            torch.as_tensor(envs.single_action_space.high, dtype=torch.float32), C, config.network)
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, eps=config.adam_eps, foreach=True)
         return_scale = ReturnScale(N, config.gamma) if config.normalize_reward else None
-        curve: list[CurveRow] = []
-        start_update, env_steps = 0, 0
-        env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
+        layout = {"obs_dim": obs_dim, "act_dim": act_dim, "n_critics": C, "frames": config.network.frames}
         ckpt_path = Path(checkpoint_dir) / "last" if checkpoint_dir is not None else None
-        layout = {"obs_dim": obs_dim, "act_dim": act_dim, "n_critics": C, "frames": J}
+        progress = _Progress(0, 0, [])
+        env_seeds = [seeding.derive_seed(config.seed, "env", i) for i in range(N)]
         if resume:
-            if ckpt_path is None or not ckpt_path.exists():
-                raise ConfigError(f"resume: no checkpoint at {ckpt_path}; train without resume first")
-            ckpt = load_checkpoint(ckpt_path)
-            _check_resumable(config, ckpt.config)
-            _check_layout(layout, ckpt.progress.get("layout", {}), ckpt_path)
-            model.load_state_dict(ckpt.model)
-            optimizer.load_state_dict(ckpt.optimizer)
-            restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
-            if return_scale is not None:
-                return_scale.load(ckpt.progress["return_scale"])
-            start_update, env_steps = ckpt.progress["update"], ckpt.progress["env_steps"]
-            curve = [CurveRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()})
-                     for r in ckpt.progress["curve"]]
-            env_seeds = [seeding.derive_seed(config.seed, "env", i, "resume", start_update) for i in range(N)]
+            progress = _resume(ckpt_path, config, layout, model, optimizer, shuffle_rng, return_scale)
+            env_seeds = [seeding.derive_seed(config.seed, "env", i, "resume", progress.update) for i in range(N)]
+        weights_of = _weights_source(weight_fn, config.weights(), N)
 
-        obs, infos = envs.reset(seed=env_seeds)
-        window = np.repeat(np.asarray(obs, dtype=np.float32)[:, None], J, axis=1)
-        episode_return = np.zeros(N)
-
-        # Rollout storage, time-major. Per-critic arrays carry a leading critic axis.
-        b_frames = np.zeros((T, N, J, obs_dim), dtype=np.float32)
-        b_x = np.zeros((T, N, act_dim), dtype=np.float32)  # clamped Beta samples in [eps, 1 - eps]
-        b_conc = np.zeros((T, N, act_dim, 2), dtype=np.float32)  # the Beta's (alpha, beta) each x was drawn from
-        b_values = np.zeros((C, T, N), dtype=np.float32)
-        b_rewards = np.zeros((C, T, N), dtype=np.float64)
-        b_scalar = np.zeros((T, N), dtype=np.float64)  # the env's scalar reward: what the return scale tracks
-        b_final_values = np.zeros((C, T, N), dtype=np.float32)  # V(real final obs), where truncated
-        b_terminated = np.zeros((T, N), dtype=bool)
-        b_truncated = np.zeros((T, N), dtype=bool)
-        b_weights = np.zeros((T, N, C), dtype=np.float64)
-
-        for update in range(start_update, config.n_updates):
+        cursor = EnvCursor.start(*envs.reset(seed=env_seeds), frames=config.network.frames)
+        rollout = RolloutBuffer.empty(T, N, config.network.frames, obs_dim, act_dim, C)
+        for update in range(progress.update, config.n_updates):
             t_start = time.perf_counter()
-            lr = config.learning_rate
-            if config.anneal_lr:
-                lr *= 1.0 - update / config.n_updates
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-
-            # ---- collect T steps from each env ----
-            finished: list[float] = []
-            for t in range(T):
-                weights = fixed_weights if weight_fn is None else np.asarray(weight_fn(obs, infos))
-                if weight_fn is not None:
-                    if weights.shape != (N, C):
-                        raise ValueError(f"weight_fn returned shape {weights.shape}, expected {(N, C)}")
-                    check_weights(weights, "weight_fn")
-                # Per step only what the next env step needs: the draw (== distribution().sample().clamp(eps,
-                # 1 - eps)). The critics' values and the log-densities are batched over the whole rollout below:
-                # a torch op on one sample costs more in dispatch than in arithmetic.
-                with torch.inference_mode():
-                    x_t, conc = model.draw(torch.from_numpy(window))
-                x = x_t.numpy()
-                action = act_low + act_scale * x  # model.to_env_action(x): the same two float32 roundings
-                b_frames[t], b_x[t], b_conc[t], b_weights[t] = window, x, conc.numpy(), weights
-
-                obs, reward, terminated, truncated, infos = envs.step(action)
-                done = terminated | truncated
-                b_rewards[:, t] = _component_rewards(infos, done, reward, config.reward_components)
-                b_scalar[t] = reward
-                b_terminated[t], b_truncated[t] = terminated, truncated
-
-                any_done = bool(done.any())
-                bootstrap = np.flatnonzero(truncated & ~terminated) if any_done else ()
-                if len(bootstrap):  # value of the real final observation, in its own frame window
-                    final_obs = np.stack([infos["final_obs"][i] for i in bootstrap]).astype(np.float32)
-                    final_window = np.concatenate([window[bootstrap, 1:], final_obs[:, None]], axis=1)
-                    with torch.inference_mode():
-                        b_final_values[:, t, bootstrap] = model.values(torch.from_numpy(final_window)).numpy()
-
-                episode_return += reward
-                if any_done:
-                    finished.extend(episode_return[done].tolist())
-                    episode_return[done] = 0.0
-                push_frame(window, np.asarray(obs, dtype=np.float32), done)
-            env_steps += T * N
-            B = T * N
-            with torch.inference_mode():  # elementwise: the same bits as scoring each step's draw on its own
-                b_logp = beta_log_prob(torch.from_numpy(b_conc), torch.from_numpy(b_x)).numpy()
-                b_values[:] = model.values(torch.from_numpy(b_frames.reshape(B, J, obs_dim))).numpy().reshape(C, T, N)
-                last_values = model.values(torch.from_numpy(window)).numpy()
-
-            # ---- per-critic GAE on the scaled rewards, then the integrated advantage ----
-            rewards = b_rewards
-            if return_scale is not None:
-                return_scale.update(b_scalar, b_terminated | b_truncated)
-                rewards = b_rewards / return_scale.scale
-            advantages, returns = gae(
-                rewards, b_values, b_terminated, b_truncated, b_final_values, last_values,
-                config.gamma, config.gae_lambda,
-            )
-            f_frames = torch.from_numpy(b_frames.reshape(B, J, obs_dim))
-            f_x = torch.from_numpy(b_x.reshape(B, act_dim))
-            f_logp = torch.from_numpy(b_logp.reshape(B))
-            f_values = torch.from_numpy(b_values.reshape(C, B))
-            f_returns = torch.from_numpy(returns.reshape(C, B).astype(np.float32))
-            a_int = integrate_advantages(
-                advantages.reshape(C, B), b_weights.reshape(B, C), config.normalize_advantage
-            )
-            f_neg_adv = torch.from_numpy(-a_int.astype(np.float32))  # the objective uses -A_int (exact negation)
-
-            # ---- optimise the clipped objective and the per-critic value losses ----
-            pg_losses, v_losses, entropies, clip_fracs = [], [], [], []
-            kls: list[float] = []
-            stop = False
-            for _epoch in range(config.n_epochs):
-                kls = []
-                order = torch.from_numpy(shuffle_rng.permutation(B))
-                for start in range(0, B, config.minibatch_size):
-                    mb = order[start : start + config.minibatch_size]
-                    conc = model.concentration(f_frames[mb])  # the Beta's (alpha, beta), [mb, A, 2]
-                    logratio = beta_log_prob(conc, f_x[mb]) - f_logp[mb]
-                    ratio = logratio.exp()
-                    with torch.no_grad():
-                        ratio_m1 = ratio - 1.0
-                        approx_kl = (ratio_m1 - logratio).mean().item()
-                        clip_fracs.append((ratio_m1.abs() > config.clip_range).float().mean().item())
-                    kls.append(approx_kl)
-                    if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
-                        stop = True
-                        break
-
-                    neg_adv = f_neg_adv[mb]
-                    pg_loss = torch.max(
-                        neg_adv * ratio, neg_adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)
-                    ).mean()
-                    new_values = model.values(f_frames[mb])  # [C, mb]
-                    v_err = (new_values - f_returns[:, mb]) ** 2
-                    if config.clip_range_vf is not None:
-                        clipped = f_values[:, mb] + (new_values - f_values[:, mb]).clamp(
-                            -config.clip_range_vf, config.clip_range_vf
-                        )
-                        v_err = torch.max(v_err, (clipped - f_returns[:, mb]) ** 2)
-                    v_loss = v_err.mean(dim=1)  # [C]
-                    if config.ent_coef:
-                        entropy = beta_entropy(conc).mean()
-                        loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
-                    else:  # 0 x entropy adds only zeros to the gradient: log the entropy, keep it out of the graph
-                        with torch.no_grad():
-                            entropy = beta_entropy(conc).mean()
-                        loss = pg_loss + config.vf_coef * v_loss.sum()
-
-                    for p in parameters:  # optimizer.zero_grad() (set_to_none) without its profiler hooks
-                        p.grad = None
-                    loss.backward()
-                    _clip_grad_norm(parameters, config.max_grad_norm)
-                    optimizer.step()
-                    pg_losses.append(pg_loss.item())
-                    v_losses.append(v_loss.detach().numpy())
-                    entropies.append(entropy.item())
-                if stop:
-                    break
-
-            y_var = returns.reshape(C, B).var(axis=1)
-            resid_var = (returns.reshape(C, B) - b_values.reshape(C, B)).var(axis=1)
-            explained = np.where(y_var > 0, 1.0 - resid_var / np.where(y_var > 0, y_var, 1.0), np.nan)
-            row = CurveRow(
-                update=update + 1,
-                env_steps=env_steps,
-                episodes=len(finished),
-                mean_return=float(np.mean(finished)) if finished else math.nan,
-                policy_loss=_mean(pg_losses),
-                value_loss=tuple(float(v) for v in np.mean(v_losses, axis=0)) if v_losses else (math.nan,) * C,
-                entropy=_mean(entropies),
-                approx_kl=_mean(kls),
-                clip_fraction=_mean(clip_fracs),
-                explained_variance=tuple(float(e) for e in explained),
-                learning_rate=lr,
-                steps_per_s=(T * N) / (time.perf_counter() - t_start),
-            )
-            curve.append(row)
+            lr = _anneal_learning_rate(optimizer, config, update)
+            finished = collect_rollout(envs, model, rollout, cursor, weights_of, config.reward_components)
+            progress.env_steps += T * N
+            advantages, returns = critic_advantages(rollout, config, return_scale)
+            a_int = integrate_advantages(advantages.reshape(C, -1), rollout.weights.reshape(-1, C),
+                                         config.normalize_advantage)
+            stats = update_policy(model, optimizer, rollout, a_int, returns, config, shuffle_rng)
+            row = curve_row(update, progress.env_steps, finished, stats, rollout, returns, lr,
+                            (T * N) / (time.perf_counter() - t_start))
+            progress.update += 1
+            progress.curve.append(row)
             if on_update is not None:
                 on_update(row)
             if ckpt_path is not None:
-                save_checkpoint(
-                    ckpt_path,
-                    config=to_dict(config),
-                    model=model.state_dict(),
-                    optimizer=optimizer.state_dict(),
-                    rng=capture_rng({"minibatches": shuffle_rng}),
-                    progress={
-                        "layout": layout,
-                        "update": update + 1,
-                        "env_steps": env_steps,
-                        "curve": [r._asdict() for r in curve],
-                        **({"return_scale": return_scale.state()} if return_scale is not None else {}),
-                    },
-                )
-        return TrainResult(model, curve, env_steps)
+                _save(ckpt_path, config, model, optimizer, shuffle_rng, return_scale, layout, progress)
+        return TrainResult(model, progress.curve, progress.env_steps)
     finally:
         envs.close()
 
 
-def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[float]:
-    """Return of one deterministic episode (actions at the Beta mean) per seed."""
-    env = env_fn()
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed))
-        window = np.repeat(np.asarray(obs, dtype=np.float32)[None, None], model.cfg.frames, axis=1)
-        total, done = 0.0, False
-        while not done:
-            with torch.no_grad():
-                action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-            push_frame(window, np.asarray(obs, dtype=np.float32)[None], np.zeros(1, dtype=bool))
-        returns.append(total)
-    env.close()
-    return returns
+def collect_rollout(
+    envs: gym.vector.VectorEnv,
+    model: ActorCritic,
+    rollout: RolloutBuffer,
+    cursor: EnvCursor,
+    weights_of: WeightFn,
+    components: Sequence[str],
+) -> list[float]:
+    """Step the envs T times under the current policy, filling ``rollout``; the returns of episodes that ended.
 
-
-POLICY_DIR = "policy"  # where a checkpoint *artifact* (rl.stage) keeps the checkpoint directory
-
-
-def checkpoint_dir_of(path: str | Path) -> Path:
-    """The checkpoint directory of ``path``: itself, or ``path/policy`` for a checkpoint artifact.
-
-    A store artifact's ``manifest.json`` is the store's, so the stage keeps the checkpoint in
-    ``policy/`` with its own manifest named ``checkpoint.json``; readers (``load_policy``, the rollout
-    worker) accept either path.
+    The action is a Beta sample (the paper's bounded policy, Eq. 1's pi_theta); lambda of each step
+    comes from ``weights_of`` and is stored with the transition, so Eq. 2 weights each sample by the
+    hint it was collected under. Only the draw runs per step: the log-densities and the critics'
+    values are computed once over the whole rollout afterwards (elementwise, so the same bits as
+    scoring each step alone), since a torch call on one sample costs more in dispatch than in arithmetic.
     """
-    path = Path(path)
-    inner = path / POLICY_DIR
-    if (inner / "checkpoint.json").is_file() and not (path / "model.safetensors").exists():
-        return inner
-    return path
+    T, (N, J, obs_dim) = len(rollout.x), cursor.window.shape
+    act_low, act_scale = model.act_low.numpy(), model.act_scale.numpy()
+    finished: list[float] = []
+    for t in range(T):
+        weights = weights_of(cursor.obs, cursor.infos)
+        with torch.inference_mode():
+            x_t, conc = model.draw(torch.from_numpy(cursor.window))
+        x = x_t.numpy()
+        rollout.frames[t], rollout.x[t], rollout.conc[t], rollout.weights[t] = cursor.window, x, conc.numpy(), weights
+
+        obs, reward, terminated, truncated, infos = envs.step(act_low + act_scale * x)  # == model.to_env_action(x)
+        done = terminated | truncated
+        rollout.rewards[:, t] = component_rewards(infos, done, reward, components)
+        rollout.scalar[t], rollout.terminated[t], rollout.truncated[t] = reward, terminated, truncated
+        bootstrap = np.flatnonzero(truncated & ~terminated)
+        if len(bootstrap):  # the value of the real final observation, in its own frame window
+            final_obs = np.stack([infos["final_obs"][i] for i in bootstrap]).astype(np.float32)
+            final_window = np.concatenate([cursor.window[bootstrap, 1:], final_obs[:, None]], axis=1)
+            with torch.inference_mode():
+                rollout.final_values[:, t, bootstrap] = model.values(torch.from_numpy(final_window)).numpy()
+
+        cursor.episode_return += reward
+        if done.any():
+            finished.extend(cursor.episode_return[done].tolist())
+            cursor.episode_return[done] = 0.0
+        cursor.obs, cursor.infos = obs, infos
+        push_frame(cursor.window, np.asarray(obs, dtype=np.float32), done)
+
+    with torch.inference_mode():
+        rollout.logp[:] = model.log_prob(model.beta(torch.from_numpy(rollout.conc)), torch.from_numpy(rollout.x))
+        flat = torch.from_numpy(rollout.frames.reshape(T * N, J, obs_dim))
+        rollout.values[:] = model.values(flat).numpy().reshape(rollout.values.shape)
+        rollout.last_values[:] = model.values(torch.from_numpy(cursor.window)).numpy()
+    return finished
 
 
-def load_policy(path: str | Path) -> ActorCritic:
-    """The trained ActorCritic of a checkpoint directory or checkpoint artifact, in eval mode."""
-    path = checkpoint_dir_of(path)
-    ckpt = load_checkpoint(path, training_state=False)  # weights only: a pruned shipped checkpoint loads too
-    config = from_dict(PPOConfig, ckpt.config, where=f"{path}/config.json")
-    layout = ckpt.progress.get("layout")
-    if not layout:
-        raise CheckpointError(f"{path}: state.json has no observation layout; not written by ppo.train")
-    low = ckpt.model["act_low"]
-    high = low + ckpt.model["act_scale"]
-    model = ActorCritic(layout["obs_dim"], low, high, layout["n_critics"], config.network)
+def critic_advantages(
+    rollout: RolloutBuffer, config: PPOConfig, return_scale: ReturnScale | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each critic's GAE advantages and value targets ``[C, T, N]`` (the A_i of Eq. 2), on scaled rewards.
+
+    With reward normalisation every critic's reward is divided by the one running scale of the
+    scalar return (``advantages.ReturnScale``), so the components keep their ratios.
+    """
+    rewards = rollout.rewards
+    if return_scale is not None:
+        return_scale.update(rollout.scalar, rollout.dones)
+        rewards = rollout.rewards / return_scale.scale
+    return gae(rewards, rollout.values, rollout.terminated, rollout.truncated, rollout.final_values,
+               rollout.last_values, config.gamma, config.gae_lambda)
+
+
+class UpdateStats(NamedTuple):
+    """What one update's minibatches measured, for the learning curve."""
+
+    policy_loss: list[float]
+    value_loss: list[NDArray[np.float32]]  # [C] per minibatch
+    entropy: list[float]
+    approx_kl: list[float]  # of the last epoch run
+    clip_fraction: list[float]
+
+
+def update_policy(
+    model: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    rollout: RolloutBuffer,
+    a_int: NDArray[np.float64],
+    returns: NDArray[np.float64],
+    config: PPOConfig,
+    shuffle_rng: np.random.Generator,
+) -> UpdateStats:
+    """``n_epochs`` passes of shuffled minibatches over the rollout, stopping early past ``target_kl`` (as SB3)."""
+    C, B = config.n_critics, a_int.size
+    batch = _Batch(
+        frames=torch.from_numpy(rollout.frames.reshape(B, *rollout.frames.shape[2:])),
+        x=torch.from_numpy(rollout.x.reshape(B, -1)),
+        logp=torch.from_numpy(rollout.logp.reshape(B)),
+        values=torch.from_numpy(rollout.values.reshape(C, B)),
+        returns=torch.from_numpy(returns.reshape(C, B).astype(np.float32)),
+        neg_adv=torch.from_numpy(-a_int.astype(np.float32)),  # the objective uses -A_int (exact negation)
+    )
+    stats = UpdateStats([], [], [], [], [])
+    for _epoch in range(config.n_epochs):
+        stats.approx_kl.clear()
+        order = torch.from_numpy(shuffle_rng.permutation(B))
+        for start in range(0, B, config.minibatch_size):
+            if not minibatch_step(model, optimizer, batch.take(order[start : start + config.minibatch_size]),
+                                  config, stats):
+                return stats
+    return stats
+
+
+class _Batch(NamedTuple):
+    """The rollout flattened to B samples, as tensors; per-critic tensors are ``[C, B]``."""
+
+    frames: torch.Tensor
+    x: torch.Tensor
+    logp: torch.Tensor
+    values: torch.Tensor
+    returns: torch.Tensor
+    neg_adv: torch.Tensor
+
+    def take(self, mb: torch.Tensor) -> _Batch:
+        return _Batch(self.frames[mb], self.x[mb], self.logp[mb], self.values[:, mb], self.returns[:, mb],
+                      self.neg_adv[mb])
+
+
+def minibatch_step(
+    model: ActorCritic, optimizer: torch.optim.Optimizer, mb: _Batch, config: PPOConfig, stats: UpdateStats
+) -> bool:
+    """One gradient step on the clipped objective (Eq. 3) plus the per-critic value losses.
+
+    Returns False, without stepping, when the minibatch's approx KL passed 1.5 x ``target_kl``.
+    """
+    dist = model.distribution(mb.frames)
+    logratio = model.log_prob(dist, mb.x) - mb.logp
+    ratio = logratio.exp()
+    with torch.no_grad():
+        ratio_m1 = ratio - 1.0
+        approx_kl = (ratio_m1 - logratio).mean().item()
+        stats.clip_fraction.append((ratio_m1.abs() > config.clip_range).float().mean().item())
+    stats.approx_kl.append(approx_kl)
+    if config.target_kl is not None and approx_kl > 1.5 * config.target_kl:
+        return False
+
+    # Eq. 3 as a loss: -min(r A, clip(r) A) = max(r (-A), clip(r) (-A))
+    pg_loss = torch.max(mb.neg_adv * ratio,
+                        mb.neg_adv * ratio.clamp(1.0 - config.clip_range, 1.0 + config.clip_range)).mean()
+    new_values = model.values(mb.frames)  # [C, mb]
+    v_err = (new_values - mb.returns) ** 2
+    if config.clip_range_vf is not None:
+        clipped = mb.values + (new_values - mb.values).clamp(-config.clip_range_vf, config.clip_range_vf)
+        v_err = torch.max(v_err, (clipped - mb.returns) ** 2)
+    v_loss = v_err.mean(dim=1)  # [C]
+    if config.ent_coef:
+        entropy = model.entropy(dist).mean()
+        loss = pg_loss - config.ent_coef * entropy + config.vf_coef * v_loss.sum()
+    else:  # 0 x entropy adds only zeros to the gradient: log the entropy, keep it out of the graph
+        with torch.no_grad():
+            entropy = model.entropy(dist).mean()
+        loss = pg_loss + config.vf_coef * v_loss.sum()
+
+    optimizer.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm, foreach=True)
+    optimizer.step()
+    stats.policy_loss.append(pg_loss.item())
+    stats.value_loss.append(v_loss.detach().numpy())
+    stats.entropy.append(entropy.item())
+    return True
+
+
+def curve_row(update: int, env_steps: int, finished: Sequence[float], stats: UpdateStats, rollout: RolloutBuffer,
+              returns: NDArray[np.float64], lr: float, steps_per_s: float) -> CurveRow:
+    """The learning-curve row of update ``update`` (0-based), with each critic's explained variance."""
+    C = len(rollout.values)
+    y, v = returns.reshape(C, -1), rollout.values.reshape(C, -1)
+    y_var, resid_var = y.var(axis=1), (y - v).var(axis=1)
+    explained = np.where(y_var > 0, 1.0 - resid_var / np.where(y_var > 0, y_var, 1.0), np.nan)
+    return CurveRow(
+        update=update + 1,
+        env_steps=env_steps,
+        episodes=len(finished),
+        mean_return=float(np.mean(finished)) if finished else math.nan,
+        policy_loss=_mean(stats.policy_loss),
+        value_loss=tuple(float(x) for x in np.mean(stats.value_loss, axis=0)) if stats.value_loss else (math.nan,) * C,
+        entropy=_mean(stats.entropy),
+        approx_kl=_mean(stats.approx_kl),
+        clip_fraction=_mean(stats.clip_fraction),
+        explained_variance=tuple(float(e) for e in explained),
+        learning_rate=lr,
+        steps_per_s=steps_per_s,
+    )
+
+
+def _check_spaces(envs: gym.vector.VectorEnv) -> tuple[int, int]:
+    """``(obs_dim, act_dim)``; the loop needs SAME_STEP autoreset, a flat Box state and a bounded Box action."""
+    if getattr(envs, "autoreset_mode", AutoresetMode.SAME_STEP) != AutoresetMode.SAME_STEP:
+        raise ConfigError(f"make_envs built a vector env in {envs.autoreset_mode} mode; SAME_STEP is required")
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+        raise ConfigError(f"env observation space must be a flat Box, got {obs_space}")
+    if not isinstance(act_space, gym.spaces.Box) or not (
+        np.isfinite(act_space.low).all() and np.isfinite(act_space.high).all()
+    ):
+        raise ConfigError(f"env action space must be a Box with finite bounds (Beta policy), got {act_space}")
+    return obs_space.shape[0], act_space.shape[0]
+
+
+def _weights_source(weight_fn: WeightFn | None, fixed: NDArray[np.float64], n_envs: int) -> WeightFn:
+    """lambda per step: the fixed weights, or ``weight_fn``'s, checked against the simplex."""
+    fixed_rows = np.broadcast_to(fixed, (n_envs, len(fixed)))
+    if weight_fn is None:
+        return lambda obs, infos: fixed_rows
+
+    def checked(obs: NDArray[np.float32], infos: dict[str, Any]) -> NDArray[np.floating]:
+        weights = np.asarray(weight_fn(obs, infos))
+        if weights.shape != fixed_rows.shape:
+            raise ValueError(f"weight_fn returned shape {weights.shape}, expected {fixed_rows.shape}")
+        check_weights(weights, "weight_fn")
+        return weights
+
+    return checked
+
+
+def _anneal_learning_rate(optimizer: torch.optim.Optimizer, config: PPOConfig, update: int) -> float:
+    """The step size of ``update``: constant, or decayed linearly to 0 over the run (CleanRL's annealing)."""
+    lr = config.learning_rate
+    if config.anneal_lr:
+        lr *= 1.0 - update / config.n_updates
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    return lr
+
+
+@dataclass
+class _Progress:
+    """How far a run is: updates done, env steps collected, the curve so far (what a checkpoint resumes)."""
+
+    update: int
+    env_steps: int
+    curve: list[CurveRow]
+
+
+def _save(path: Path, config: PPOConfig, model: ActorCritic, optimizer: torch.optim.Optimizer,
+          shuffle_rng: np.random.Generator, return_scale: ReturnScale | None, layout: dict[str, int],
+          progress: _Progress) -> None:
+    save_checkpoint(
+        path,
+        config=to_dict(config),
+        model=model.state_dict(),
+        optimizer=optimizer.state_dict(),
+        rng=capture_rng({"minibatches": shuffle_rng}),
+        progress={
+            "layout": layout,
+            "update": progress.update,
+            "env_steps": progress.env_steps,
+            "curve": [r._asdict() for r in progress.curve],
+            **({"return_scale": return_scale.state()} if return_scale is not None else {}),
+        },
+    )
+
+
+def _resume(path: Path | None, config: PPOConfig, layout: dict[str, int], model: ActorCritic,
+            optimizer: torch.optim.Optimizer, shuffle_rng: np.random.Generator,
+            return_scale: ReturnScale | None) -> _Progress:
+    """Restore weights, optimizer, RNG and return scale from ``path``; the progress to continue from."""
+    if path is None or not path.exists():
+        raise ConfigError(f"resume: no checkpoint at {path}; train without resume first")
+    ckpt = load_checkpoint(path)
+    _check_resumable(config, ckpt.config)
+    _check_layout(layout, ckpt.progress.get("layout", {}), path)
     model.load_state_dict(ckpt.model)
-    return model.eval()
+    optimizer.load_state_dict(ckpt.optimizer)
+    restore_rng(ckpt.rng, {"minibatches": shuffle_rng})
+    if return_scale is not None:
+        return_scale.load(ckpt.progress["return_scale"])
+    curve = [CurveRow(**{k: tuple(v) if isinstance(v, list) else v for k, v in r.items()})
+             for r in ckpt.progress["curve"]]
+    return _Progress(ckpt.progress["update"], ckpt.progress["env_steps"], curve)
 
 
 def _check_layout(current: dict[str, int], saved: dict[str, int], path: Path) -> None:
@@ -652,13 +576,11 @@ __all__ = [
     "CurveRow",
     "PPOConfig",
     "TrainResult",
-    "check_weights",
-    "checkpoint_dir_of",
-    "evaluate",
-    "ReturnScale",
-    "integrate_advantages",
-    "load_policy",
+    "collect_rollout",
+    "critic_advantages",
+    "curve_row",
     "make_vector_env",
-    "push_frame",
+    "minibatch_step",
     "train",
+    "update_policy",
 ]

@@ -40,7 +40,7 @@ class _CheckpointPolicy:
         import torch
 
         from hcrmp_data.errors import ConfigError
-        from hcrmp_data.rl.ppo import load_policy
+        from hcrmp_data.rl.policy import load_policy
 
         torch.set_num_threads(1)
         self.torch = torch

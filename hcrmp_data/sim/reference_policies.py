@@ -8,7 +8,7 @@
 
 A learned policy that is no better than ``zero`` or ``brake`` has learned to exploit the reward, not
 to drive. The episodes run on exactly the plans evaluation uses (``(plan seed, density)`` pairs,
-e.g. ``rl.stage.eval_seeds``; ``make_plan`` as ``rl.envs.HintEnv.reset`` builds them), so the rows
+e.g. ``rl.eval_stage.eval_seeds``; ``make_plan`` as ``rl.envs.HintEnv.reset`` builds them), so the rows
 are paired with the checkpoints' episode by episode. Each task runs in a spawned worker process
 (libsumo: one simulation per process, never in the parent).
 """
@@ -74,7 +74,7 @@ class ReferenceTask:
     scenario: str
     density: str  # the cell's density (each plan carries its own, for ``mixed`` evaluations)
     policy: str  # a name of REFERENCE_POLICIES
-    plans: tuple[tuple[int, str], ...]  # (plan seed, density) per episode, e.g. rl.stage.eval_seeds
+    plans: tuple[tuple[int, str], ...]  # (plan seed, density) per episode, e.g. rl.eval_stage.eval_seeds
     log_dir: str  # SUMO's message logs
 
     def __post_init__(self) -> None:

@@ -16,17 +16,17 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
 * The terminal penalty outweighs everything a poor policy can collect by staying on the road, so
   leaving the road is never the easy way out of an episode.
 * Comfort is at most a tenth of the best efficiency reward. A stochastic policy's throttle noise makes
-  jerk, which saturates the comfort term; at the efficiency term's own size it made every driving step
-  cost about what it earned, while a car standing still pays nothing (no acceleration, no jerk), and
-  standing still became the optimum (docs/rl.md, "Learning to drive").
+  jerk, which saturates the comfort term; at the efficiency term's own size it would make every driving
+  step cost about what it earns, while a car standing still pays nothing (no acceleration, no jerk), so
+  standing still would be the optimum (docs/rl.md, "Learning to drive").
 * Speeding does not pay: progress beyond the speed limit earns less, as much less as it is faster
   (a tent, as CARLA agents' target-speed terms). With progress merely capped at the limit a faster car
-  lost nothing and reached the goal sooner, and trained policies drove 30-35 m/s on 25 m/s roads into
-  the traffic ahead.
+  loses nothing and reaches the goal sooner, and trained policies learn to drive 30-35 m/s on 25 m/s
+  roads into the traffic ahead.
 * Time costs: without the time cost a car standing still until the time limit pays nothing, and under
   a noisy policy that beats driving, which risks the terminal penalty. With it standing still costs
   0.02 per step, at most 0.02 / (1 - gamma) = 2 discounted at gamma 0.99: still far less than a crash,
-  so a policy never prefers crashing to waiting, but waiting is no longer free.
+  so a policy never prefers crashing to waiting, but waiting is not free.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 
 
 def test_json_document_rows_and_reference_rows(bench: dict[str, Any]) -> None:
-    from hcrmp_data.rl.stage import eval_seeds
+    from hcrmp_data.rl.eval_stage import eval_seeds
     from hcrmp_data.store import Store
 
     doc = bench["doc"]

@@ -189,7 +189,7 @@ def test_tampered_or_hostile_checkpoint_never_runs(trained: dict[str, Any], base
     assert not marker.exists()
     # even past the store's hash check, the loader refuses the pickle without running it
     from hcrmp_data.rl.checkpoint import CheckpointError
-    from hcrmp_data.rl.ppo import load_policy
+    from hcrmp_data.rl.policy import load_policy
 
     with pytest.raises(CheckpointError):
         load_policy(art)

@@ -97,7 +97,7 @@ def test_a_miss_on_an_empty_bank_is_still_a_miss(hints) -> None:  # noqa: ANN001
     assert {cache.lookup(c, 0, 10 * i).outcome for i, c in enumerate(unknown)} == {"miss->default"}
     assert cache.misses_table().num_rows == len({c.key for c in unknown})  # what gen-hints --top-up reads
     assert cache.shares()["coverage"] == 0.0
-    from hcrmp_data.rl.stage import misses_table
+    from hcrmp_data.rl.train_stage import misses_table
 
     assert misses_table(cache.lookups_table()).column("prompt_hash").to_pylist() == \
         cache.misses_table().column("prompt_hash").to_pylist()

@@ -18,7 +18,7 @@ import pytest
 
 from hcrmp_data.config import finite_json
 from hcrmp_data.pipelines import load_profile
-from hcrmp_data.pipelines import report as rp
+from hcrmp_data.pipelines import paper_results as rp
 from hcrmp_data.rl.methods import METHODS
 from hcrmp_data.sim.scenarios import DENSITIES, SCENARIOS
 
@@ -148,7 +148,7 @@ def test_paper_cell_maps_our_names_and_says_why_when_missing(paper: dict[str, An
 
 
 def _row(method: str, scenario: str, density: str, sr: float, cr: float, artifact: str = "eval-0") -> dict[str, Any]:
-    """A synthetic eval metrics row (the shape of rl.stage.metrics_rows plus the artifact id)."""
+    """A synthetic eval metrics row (the shape of rl.stats.metrics_rows plus the artifact id)."""
     row: dict[str, Any] = {"method": method, "paper_row": METHODS[method].paper_row, "scenario": scenario,
                            "density": density, "seeds": 1, "episodes": 4, "ci": "episodes", "artifact": artifact}
     for m, v in zip(rp.METRICS, (sr, cr, 9.5, 80.0, 40.0, 2.5, 1.5), strict=True):

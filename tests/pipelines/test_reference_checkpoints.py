@@ -66,7 +66,7 @@ def test_shipped_checkpoints_are_the_current_profiles(home: Path, profile_name: 
     from hcrmp_data.kb.build import kb_spec
     from hcrmp_data.kb.corpus import load_corpus
     from hcrmp_data.kb.embedders import make_embedder
-    from hcrmp_data.rl.stage import train_spec
+    from hcrmp_data.rl.train_stage import train_spec
 
     profile, _ = load_profile(profile_name)
     checkpoints = _checkpoints(INDEX[profile_name])

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hcrmp_data.rl.config import TrainConfig
-from hcrmp_data.rl.stage import train_checkpoint
+from hcrmp_data.rl.train_stage import train_checkpoint
 
 
 def test_a_short_ppo_run_learns_to_stay_on_the_road(tmp_path: Path) -> None:

@@ -12,8 +12,10 @@ import pytest
 
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.rl.envs import EnvSpec, HintEnv, equal_fallback_rows
+from hcrmp_data.rl.eval_stage import EVAL_SEED_FLAG, eval_seeds
 from hcrmp_data.rl.methods import METHODS, curriculum_density, get_method
-from hcrmp_data.rl.stage import EVAL_SEED_FLAG, bootstrap_ci, eval_seeds, misses_table
+from hcrmp_data.rl.stats import bootstrap_ci
+from hcrmp_data.rl.train_stage import misses_table
 
 RAW = 14 + 9 * 10  # the vector observation with 10 agent slots
 
@@ -211,7 +213,7 @@ def test_misses_table_and_equal_fallback_rows() -> None:
 def test_config_errors_name_the_field() -> None:
     from hcrmp_data.config import from_dict
     from hcrmp_data.rl.config import TrainConfig
-    from hcrmp_data.rl.stage import resolve_ppo
+    from hcrmp_data.rl.train_stage import resolve_ppo
 
     with pytest.raises(ConfigError, match="unknown method"):
         TrainConfig(method="dqn")
@@ -244,7 +246,7 @@ def test_fast_collection_path_is_bitwise_the_distribution_path() -> None:
 
 def test_reflection_rule_moves_weight_to_what_failed() -> None:
     from hcrmp_data.hints.reflection import feedback_shares, rule_factors
-    from hcrmp_data.rl.stage import reflect_weights
+    from hcrmp_data.rl.train_stage import reflect_weights
 
     w = np.array([[0.4, 0.4, 0.2]])
     crashed_outcomes = {"collision": 3, "off_road": 1, "success": 0, "timeout": 0}

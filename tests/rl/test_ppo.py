@@ -10,19 +10,12 @@ import torch
 
 from hcrmp_data.config import from_dict
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.rl.advantages import ReturnScale, integrate_advantages
 from hcrmp_data.rl.gae import gae
 from hcrmp_data.rl.networks import NetworkConfig
-from hcrmp_data.rl.ppo import (
-    PPOConfig,
-    ReturnScale,
-    _component_rewards,
-    evaluate,
-    integrate_advantages,
-    load_policy,
-    make_vector_env,
-    push_frame,
-    train,
-)
+from hcrmp_data.rl.policy import evaluate, load_policy
+from hcrmp_data.rl.ppo import PPOConfig, make_vector_env, train
+from hcrmp_data.rl.rollout_buffer import component_rewards, push_frame
 
 TINY_NET = NetworkConfig(hidden_sizes=(16,), gru_size=0)
 
@@ -143,7 +136,7 @@ def test_push_frame_slides_and_restarts() -> None:
     np.testing.assert_array_equal(window[1, :, 0], [9.0, 9.0, 9.0])  # new episode: filled with its first obs
 
 
-def test_component_rewards_come_from_final_info_on_the_ending_step(countdown) -> None:
+def testcomponent_rewards_come_from_final_info_on_the_ending_step(countdown) -> None:
     envs = make_vector_env([lambda: countdown(length=2), lambda: countdown(length=3)], "sync")
     envs.reset(seed=[1, 2])
     action = np.array([[0.5, 1.0], [-0.25, 1.0]], dtype=np.float32)
@@ -151,11 +144,11 @@ def test_component_rewards_come_from_final_info_on_the_ending_step(countdown) ->
         _, reward, term, trunc, infos = envs.step(action)
     done = term | trunc
     assert done.tolist() == [True, False] and "final_info" in infos
-    out = _component_rewards(infos, done, reward, ("progress", "unit"))
+    out = component_rewards(infos, done, reward, ("progress", "unit"))
     np.testing.assert_allclose(out, [[0.5, -0.25], [1.0, 1.0]])
-    np.testing.assert_allclose(_component_rewards(infos, done, reward, ()), [[1.0, 1.0]])
+    np.testing.assert_allclose(component_rewards(infos, done, reward, ()), [[1.0, 1.0]])
     with pytest.raises(ConfigError, match="'speed' is not in info"):
-        _component_rewards(infos, done, reward, ("speed",))
+        component_rewards(infos, done, reward, ("speed",))
     envs.close()
 
 

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from hcrmp_data.rl.config import TrainConfig
-from hcrmp_data.rl.stage import train_checkpoint
+from hcrmp_data.rl.train_stage import train_checkpoint
 
 CONFIG = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=128, seed=1,
                      ppo={"n_envs": 2, "n_steps": 32, "minibatch_size": 32, "n_epochs": 1,

@@ -113,7 +113,7 @@ def test_unknown_policy_is_an_error(tmp_path: Path) -> None:
 
 
 def test_checkpoint_policy(tmp_path: Path) -> None:
-    """A checkpoint directory written by the rl area drives the rollout through ``rl.ppo.load_policy``."""
+    """A checkpoint directory written by the rl area drives the rollout through ``rl.policy.load_policy``."""
     import torch
 
     from hcrmp_data.config import to_dict

@@ -1,10 +1,10 @@
-"""The train and eval stages: checkpoint and evaluation artifacts in the store, from hints artifacts.
+"""The train stage: a ``checkpoint`` artifact in the store, from a method, a config and a hints artifact.
 
 ``train_checkpoint`` resolves a method (``rl.methods``) into a ``PPOConfig`` and env specs, trains
 with SUMO envs in spawned workers, and writes a ``checkpoint`` artifact::
 
     policy/               the PPO checkpoint directory (safetensors weights, config, RNG state,
-                          progress; its own manifest ``checkpoint.json``) - ``ppo.load_policy``
+                          progress; its own manifest ``checkpoint.json``) - ``policy.load_policy``
                           reads the artifact
     curve.parquet         one row per update: losses, returns, per-critic figures, hint shares
     curve.png             the learning curve (and the hint outcome shares)
@@ -14,25 +14,19 @@ with SUMO envs in spawned workers, and writes a ``checkpoint`` artifact::
 
 Inputs: the hints artifact and the KB it was built from. Timings (steps/s) are in the manifest's
 summary only, never in a hashed file, so the same command gives the same content hash.
-
-``evaluate_checkpoints`` runs every checkpoint deterministically (Beta mean) on the fixed
-evaluation seeds (>= 2**31, disjoint from training's, the same for every method) and writes an
-``eval`` artifact: ``episodes``, ``steps``, ``lookups``, ``misses``, ``metrics`` (+ ``metrics.md``,
-``metrics.csv``, ``metrics.json``), with confidence intervals from a hierarchical bootstrap over
-training seeds, then episodes within each seed.
+``--iterations K`` (llm-reward) trains K + 1 times and revises the hints from each run's outcomes
+in between; every round's hints and checkpoint are artifacts of their own. ``rl.eval_stage``
+evaluates the checkpoints.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import io
 import json
 import math
 import shutil
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,12 +35,13 @@ import numpy as np
 
 from hcrmp_data.config import deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError, HcrmpError
-from hcrmp_data.names import COMPONENTS, DENSITIES
-from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
+from hcrmp_data.names import COMPONENTS
+from hcrmp_data.rl.config import DEFAULT_PPO, TrainConfig
 from hcrmp_data.rl.methods import Method, get_method
-from hcrmp_data.seeding import derive_seed
+from hcrmp_data.rl.outputs import curve_png, write_tensorboard
+from hcrmp_data.rl.stats import last_finite
 from hcrmp_data.store.result import StageResult
-from hcrmp_data.workers import exit_with_parent, spawn_pool
+from hcrmp_data.workers import exit_with_parent
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -54,21 +49,14 @@ if TYPE_CHECKING:
     from hcrmp_data.rl.ppo import CurveRow, PPOConfig
     from hcrmp_data.store import Artifact
 
-CHECKPOINT_FORMAT = 2  # 2: policy/checkpoint.json (1 had policy/manifest.json, which store scans took for an artifact)
+CHECKPOINT_FORMAT = 2  # policy/ names its manifest checkpoint.json: store scans take any manifest.json for an artifact
 CHECKPOINT_IMPL = 4  # bump when training writes other bytes for the same config (4: efficiency peaks at the limit)
-EVAL_FORMAT = 1
-EVAL_IMPL = 4  # bump when evaluation writes other rows for the same inputs (4: efficiency peaks at the speed limit)
 HINTS_FORMAT = 1  # the hints artifact format this stage reads
-EVAL_RUN_SEED = 20_240_501  # the SCM draws of evaluation: the same for every method (paired comparisons)
-EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training seeds never do
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
                    "miss->fallback": "hint_missed", "miss->default": "hint_missed",
                    "bank_empty->default": "hint_default"}  # hint_missed: the hints lacked the condition
 TRAIN_COMMAND = "hcrmp-data train"
-EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")
-
-
-# ---------------------------------------------------------------------------------------------- train
+EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")  # info["outcome"]: the curve's share_* columns
 
 
 def resolve_ppo(config: TrainConfig, method: Method) -> PPOConfig:
@@ -85,6 +73,7 @@ def resolve_ppo(config: TrainConfig, method: Method) -> PPOConfig:
 
 
 def resolve_scm(config: TrainConfig) -> dict[str, Any]:
+    """The run's Semantic Cache config with every field filled: part of the checkpoint's identity."""
     from hcrmp_data.hints.cache import CacheConfig
 
     return dataclasses.asdict(from_dict(CacheConfig, config.scm, where="train.scm"))
@@ -427,7 +416,7 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
         writer.write_table("lookups", lookups, sort_by=[("run_seed", "ascending"), ("episode", "ascending"),
                                                         ("step", "ascending")])
         writer.write_table("misses", misses_table(lookups), sort_by=[("prompt_hash", "ascending")])
-    writer.write_bytes("curve.png", curve_png(flat, method))
+    writer.write_bytes("curve.png", curve_png(flat, method, OUTCOME_COLUMNS))
     layout = {"method": method.name, "raw_dim": obs_size(config.max_agents), "hint_dim": method.hint_dim,
               "obs_dim": obs_size(config.max_agents) + method.hint_dim, "max_agents": config.max_agents,
               "hint_features": (["scenario_vec(4)", "object_vec(9)"] if method.asr else [])
@@ -438,12 +427,12 @@ def _finish(writer: Any, run_dir: Path, method: Method, config: TrainConfig, ppo
     summary: dict[str, Any] = {
         "method": method.name, "paper_row": method.paper_row, "scenario": config.scenario, "density": config.density,
         "env_steps": int(ckpt.progress["env_steps"]), "updates": int(ckpt.progress["update"]),
-        "final_mean_return": _last_finite([r["mean_return"] for r in rows]),
+        "final_mean_return": last_finite([r["mean_return"] for r in rows]),
         "steps_per_s": float(np.mean(timings["steps_per_s"])) if timings.get("steps_per_s") else None,
         "wall_s": timings.get("wall_s"),
         "hints": hints_artifact.id if hints_artifact is not None else None,
         "outcomes": {o: sum(p.get(o, 0) for p in outcome_parts.values()) for o in EPISODE_OUTCOMES},
-        "tensorboard": _tensorboard(tensorboard_dir, flat),
+        "tensorboard": write_tensorboard(tensorboard_dir, flat),
     }
     if method.needs_hints and lookups_total:
         all_parts = [pq.read_table(parts[u]) for u in sorted(parts)]
@@ -484,362 +473,6 @@ def misses_table(lookups: pa.Table) -> pa.Table:
     return pa.table([pa.array(cols[f.name], type=f.type) for f in schema], schema=schema)
 
 
-def curve_png(rows: Sequence[dict[str, Any]], method: Method) -> bytes:
-    """The learning curve as PNG bytes (Agg backend, no timestamp or version metadata)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = [r["env_steps"] for r in rows]
-    fig, axes = plt.subplots(1, 2 if method.needs_hints else 1, figsize=(9 if method.needs_hints else 5, 3.2),
-                             squeeze=False)
-    ax = axes[0][0]
-    ax.plot(steps, [r["mean_return"] for r in rows], marker=".")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("mean episode return")
-    ax.set_title(f"{method.name}: learning curve")
-    ax.grid(alpha=0.3)
-    if method.needs_hints:
-        ax2 = axes[0][1]
-        for outcome, column in OUTCOME_COLUMNS.items():
-            ax2.plot(steps, [r.get(column, math.nan) for r in rows], label=outcome)
-        ax2.set_xlabel("env steps")
-        ax2.set_ylabel("share of hint lookups")
-        ax2.set_ylim(0, 1)
-        ax2.legend(fontsize=7)
-        ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
-
-
-def _tensorboard(target: Path, rows: Sequence[dict[str, Any]]) -> str:
-    """Event files outside the artifact (they hold wall times), only when tensorboard is installed."""
-    if importlib.util.find_spec("tensorboard") is None:
-        return "not written: the tensorboard package is not installed"
-    from torch.utils.tensorboard import SummaryWriter
-
-    with SummaryWriter(str(target)) as tb:
-        for r in rows:
-            for key, value in r.items():
-                if key not in ("update", "env_steps") and isinstance(value, (int, float)) and math.isfinite(value):
-                    tb.add_scalar(key, value, r["env_steps"])
-    return f"written to {target} (outside the artifact: event files hold wall-clock times)"
-
-
-def _last_finite(values: Sequence[float]) -> float | None:
-    finite = [v for v in values if v is not None and math.isfinite(v)]
-    return float(finite[-1]) if finite else None
-
-
-# ----------------------------------------------------------------------------------------------- eval
-
-
-def eval_seeds(scenario: str, density: str, episodes: int) -> list[tuple[int, str]]:
-    """(plan seed, density) of each evaluation episode: the same for every method and training seed.
-
-    Seeds have bit 31 set; training plan seeds lie below 2**31, so the two sets are disjoint.
-    ``mixed`` draws each episode's density from its index.
-    """
-    out = []
-    for j in range(episodes):
-        d = density if density != "mixed" else DENSITIES[derive_seed(0, "eval-density", j) % len(DENSITIES)]
-        out.append((EVAL_SEED_FLAG | derive_seed(0, "eval", scenario, density, j), d))
-    return out
-
-
-@dataclass(frozen=True)
-class _Checkpoint:
-    artifact: Any
-    config: dict[str, Any]
-    method: Method
-    hints_path: str | None
-
-
-def open_checkpoint(store: Any, ref: str) -> _Checkpoint:
-    """A checkpoint artifact, checked: kind, format, file hashes, observation layout."""
-    from hcrmp_data.store.verify import check_artifact
-
-    try:
-        artifact = store.open(ref)
-    except HcrmpError as exc:
-        raise HcrmpError(f"--checkpoint {ref}: {exc}") from None
-    if artifact.kind != "checkpoint":
-        raise HcrmpError(f"--checkpoint {ref}: artifact {artifact.id} is a {artifact.kind!r} artifact, "
-                         "not a checkpoint")
-    artifact.require_format(CHECKPOINT_FORMAT, regenerate=TRAIN_COMMAND)
-    check = check_artifact(artifact.path, lambda i: store.path_for(i) if store.exists(i) else None,
-                           allow_missing_inputs=True)
-    if check.problems:
-        first = check.problems[0]
-        raise HcrmpError(f"--checkpoint {artifact.id}: {first.file}: {first.message} (the artifact does not match "
-                         f"its manifest; retrain with {TRAIN_COMMAND})")
-    config = dict(artifact.config)
-    method = get_method(str(config.get("method")))
-    layout = json.loads(artifact.file("layout.json").read_text())
-    from hcrmp_data.sim.observation import obs_size
-
-    expected = obs_size(int(config["max_agents"])) + method.hint_dim
-    if int(layout.get("obs_dim", -1)) != expected or layout.get("method") != method.name:
-        raise HcrmpError(
-            f"--checkpoint {artifact.id}: trained for observation layout {layout.get('obs_dim')} entries "
-            f"({layout.get('method')}: {layout.get('hint_features')}), this hcrmp-data builds {expected} for "
-            f"--method {method.name}; retrain it with {TRAIN_COMMAND}"
-        )
-    hints_path = None
-    if method.needs_hints:
-        hints_ids = [i for i in artifact.inputs if i.startswith("hints-")]
-        if not hints_ids or not store.exists(hints_ids[0]):
-            raise HcrmpError(f"--checkpoint {artifact.id}: its hints artifact {hints_ids[:1]} is not in {store.root}; "
-                             "evaluation replays the same hints")
-        hints_path = str(store.path_for(hints_ids[0]))
-    return _Checkpoint(artifact, config, method, hints_path)
-
-
-def evaluate_checkpoints(home: str | Path, refs: Sequence[str], config: EvalConfig, workers: int = 1,
-                         replay_hints: Sequence[str] = ()) -> StageResult:
-    """Evaluate checkpoints on the fixed seeds and write (or find) the eval artifact.
-
-    Args:
-        replay_hints: topped-up hints ids (``gen-hints --top-up``); the checkpoints that trained on
-            the version one of them extends replay it instead, so conditions first met in
-            training are answered from the memory bank at evaluation, as the SCM would have them.
-    """
-    import hcrmp_data.rl.schemas  # noqa: F401
-    from hcrmp_data.store import ArtifactSpec, Store
-
-    if not refs:
-        raise ConfigError("eval: give --checkpoint ID (repeatable: one per training seed)")
-    if workers < 1:
-        raise ConfigError(f"--workers {workers}: must be >= 1")
-    store = Store(home)
-    ckpts = [open_checkpoint(store, r) for r in refs]
-    ckpts = sorted({c.artifact.id: c for c in ckpts}.values(), key=lambda c: c.artifact.id)
-    replay = _replayed(store, ckpts, replay_hints)
-    ckpts = [dataclasses.replace(c, hints_path=str(store.path_for(replay[_hints_id(c)])))
-             if _hints_id(c) in replay else c for c in ckpts]
-    scenario = config.scenario or _same(ckpts, "scenario", "--scenario")
-    density = config.density or _same(ckpts, "density", "--density")
-    identity = {**dataclasses.asdict(config), "scenario": scenario, "density": density, "seed_scheme": 1,
-                "eval_run_seed": EVAL_RUN_SEED}
-    if replay:  # absent otherwise: evals without a top-up keep their ids
-        identity["replay_hints"] = dict(sorted(replay.items()))
-    spec = ArtifactSpec(kind="eval", format_version=EVAL_FORMAT, impl_version=EVAL_IMPL, config=identity,
-                        inputs=(*(c.artifact.id for c in ckpts), *sorted(set(replay.values()))),
-                        determinism="platform")
-    seeds = eval_seeds(scenario, density, config.episodes)
-
-    def fill(writer: Any) -> None:
-        import pyarrow as pa
-
-        from hcrmp_data.hints.schemas import LOOKUPS
-        from hcrmp_data.rl.schemas import EVAL_EPISODES, EVAL_STEPS, arrow_schema
-
-        episodes, steps, lookups = _run_episodes(ckpts, scenario, seeds, workers, str(store.home))
-        ep = pa.Table.from_pylist(episodes, schema=arrow_schema(EVAL_EPISODES))
-        st = pa.Table.from_pylist(steps, schema=arrow_schema(EVAL_STEPS))
-        lk = pa.concat_tables(lookups) if lookups else arrow_schema(LOOKUPS).empty_table()
-        writer.write_table("episodes", ep, sort_by=[("checkpoint", "ascending"), ("episode", "ascending")])
-        writer.write_table("steps", st, sort_by=[("checkpoint", "ascending"), ("episode", "ascending"),
-                                                 ("step", "ascending")])
-        writer.write_table("lookups", lk, sort_by=[("episode", "ascending"), ("step", "ascending")])
-        writer.write_table("misses", misses_table(lk), sort_by=[("prompt_hash", "ascending")])
-        rows = metrics_rows(episodes, scenario, density, config)
-        from hcrmp_data.rl.schemas import EVAL_METRICS
-
-        writer.write_table("metrics", pa.Table.from_pylist(rows, schema=arrow_schema(EVAL_METRICS)),
-                           sort_by=[("method", "ascending")])
-        writer.write_bytes("metrics.md", metrics_markdown(rows, config.confidence).encode())
-        writer.write_bytes("metrics.csv", metrics_csv(rows).encode())
-        writer.write_json("metrics.json", rows)
-        writer.set_summary({"metrics": rows, "episodes": len(episodes), "checkpoints": [c.artifact.id for c in ckpts],
-                            "scenario": scenario, "density": density})
-
-    artifact, created = store.build(spec, fill)
-    return StageResult(artifact, created, dict(artifact.summary))
-
-
-def _hints_id(ckpt: _Checkpoint) -> str | None:
-    return Path(ckpt.hints_path).name if ckpt.hints_path else None
-
-
-def _replayed(store: Any, ckpts: Sequence[_Checkpoint], topped_ids: Sequence[str]) -> dict[str, str]:
-    """Training hints id -> the topped-up id that extends it (directly or in steps), for each of ``topped_ids``."""
-    used = {_hints_id(c) for c in ckpts}
-    out: dict[str, str] = {}
-    for ref in topped_ids:
-        topped = chain = store.open(ref)
-        while chain.id not in used and chain.summary.get("topped_up_from"):
-            chain = store.open(str(chain.summary["topped_up_from"]))
-        if topped.kind != "hints" or chain.id == topped.id or chain.id not in used:
-            raise ConfigError(f"eval: replay hints {topped.id} is not a top-up (gen-hints --top-up) of the hints "
-                              "any given checkpoint was trained on")
-        out[chain.id] = topped.id
-    return out
-
-
-def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:
-    values = sorted({str(c.config[key]) for c in ckpts})
-    if len(values) != 1:
-        raise ConfigError(f"eval: the checkpoints were trained on different {key}s ({', '.join(values)}); "
-                          f"choose one with {flag}")
-    return values[0]
-
-
-def _run_episodes(ckpts: Sequence[_Checkpoint], scenario: str, seeds: Sequence[tuple[int, str]], workers: int,
-                  home: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
-    """Every checkpoint's episodes over one pool of worker processes, merged in (checkpoint, episode) order.
-
-    A task is one checkpoint's share of the episodes; each worker runs its tasks one after another,
-    so a process never holds two simulations, and the merged rows do not depend on ``workers``.
-    """
-    from hcrmp_data.rl.envs import EnvSpec
-
-    jobs = [(j, s, d) for j, (s, d) in enumerate(seeds)]
-    per_ckpt = max(1, min(workers, len(jobs)))
-    tasks = []
-    for ck in ckpts:
-        cfg = ck.config
-        spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
-                       hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
-                       max_agents=int(cfg["max_agents"]))
-        meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
-        tasks += [(str(ck.artifact.path), spec, jobs[i::per_ckpt], meta) for i in range(per_ckpt)]
-    with spawn_pool(min(workers, len(tasks))) as pool:
-        results = list(pool.map(_episodes_worker, *zip(*tasks, strict=True)))
-    episodes = sorted((e for r in results for e in r[0]), key=lambda e: (e["checkpoint"], e["episode"]))
-    steps = sorted((s for r in results for s in r[1]), key=lambda s: (s["checkpoint"], s["episode"], s["step"]))
-    lookups = [t for r in results for t in r[2] if t is not None]
-    return episodes, steps, lookups
-
-
-def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int, str]],
-                     meta: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
-    """Run deterministic episodes in this (spawned) process: one SUMO simulation at a time."""
-    import torch
-
-    from hcrmp_data.rl.envs import make_learner_env
-    from hcrmp_data.rl.ppo import load_policy, push_frame
-
-    torch.set_num_threads(1)
-    model = load_policy(policy_path)
-    env = make_learner_env(spec)
-    episodes: list[dict[str, Any]] = []
-    steps: list[dict[str, Any]] = []
-    raw = env.raw_dim
-    try:
-        for j, seed, density in jobs:
-            obs, info = env.reset(options={"episode_seed": seed, "density": density, "episode": j})
-            window = np.repeat(np.asarray(obs, np.float32)[None, None], model.cfg.frames, axis=1)
-            total, t, done = 0.0, 0, False
-            while not done:
-                with torch.no_grad():
-                    action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
-                action = np.clip(action, -1.0, 1.0).astype(np.float32)
-                ego = env.unwrapped.ego
-                weights = env.hint_weights
-                before = {"time": 0.1 * t, "ego_x": ego.x, "ego_y": ego.y, "ego_heading": ego.heading,
-                          "ego_speed": ego.speed, "ego_accel": ego.accel, "ego_yaw_rate": ego.yaw_rate,
-                          "ego_steer": ego.steer, "obs": np.asarray(obs[:raw], np.float32).tolist()}
-                obs, reward, terminated, truncated, info = env.step(action)
-                reward = info.get("env_reward", reward)  # the env's scalar for every method (llm-reward shapes it)
-                steps.append({"checkpoint": meta["checkpoint"], "episode": j, "step": t, **before,
-                              "action_throttle": float(action[0]), "action_steer": float(action[1]),
-                              "reward": float(reward), **{f"reward_{c}": float(info["rewards"][c]) for c in COMPONENTS},
-                              "terminated": bool(terminated), "truncated": bool(truncated),
-                              **{f"hint_{c}": float(w) for c, w in zip(COMPONENTS, weights, strict=True)}})
-                total += float(reward)
-                t += 1
-                done = terminated or truncated
-                push_frame(window, np.asarray(obs, np.float32)[None], np.zeros(1, dtype=bool))
-            m = info["metrics"]
-            plan = env.unwrapped.plan
-            episodes.append({**meta, "episode": j, "seed": seed, "sumo_seed": int(plan.sumo_seed),
-                             "scenario": spec.scenario, "density": density,
-                             "policy": f"checkpoint:{meta['checkpoint']}",
-                             "outcome": info["outcome"], "steps": t, "return": total, **{k: float(m[k]) for k in m}})
-        lookups = [env.drain_lookups()] if env.method.needs_hints else []
-    finally:
-        env.close()
-    return episodes, steps, lookups
-
-
-def bootstrap_ci(values: np.ndarray, resamples: int, confidence: float, seed: int) -> tuple[float, float, float]:
-    """(mean, lo, hi) of ``values [seeds, episodes]``: resample seeds, then episodes within each.
-
-    With one seed this is the ordinary episode bootstrap (the table says so in its ``ci`` column).
-    """
-    from hcrmp_data.seeding import rng
-
-    v = np.asarray(values, np.float64)
-    S, E = v.shape
-    g = rng(seed, "bootstrap")
-    pick_s = g.integers(S, size=(resamples, S))
-    pick_e = g.integers(E, size=(resamples, S, E))
-    means = v[pick_s[:, :, None], pick_e].mean(axis=(1, 2))
-    alpha = (1.0 - confidence) / 2.0
-    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
-    return float(v.mean()), float(lo), float(hi)
-
-
-def metrics_rows(episodes: Sequence[dict[str, Any]], scenario: str, density: str,
-                 config: EvalConfig) -> list[dict[str, Any]]:
-    """One metrics row per method: means and bootstrap CIs (SR and CR in percent)."""
-    from hcrmp_data.rl.schemas import METRICS
-
-    rows = []
-    for method_name in sorted({e["method"] for e in episodes}):
-        mine = [e for e in episodes if e["method"] == method_name]
-        by_seed: dict[int, list[dict[str, Any]]] = {}
-        for e in sorted(mine, key=lambda e: (e["train_seed"], e["checkpoint"], e["episode"])):
-            by_seed.setdefault(int(e["train_seed"]), []).append(e)
-        n_eps = min(len(v) for v in by_seed.values())
-        row: dict[str, Any] = {"method": method_name, "paper_row": get_method(method_name).paper_row,
-                               "scenario": scenario, "density": density, "seeds": len(by_seed), "episodes": n_eps,
-                               "ci": "seeds+episodes" if len(by_seed) > 1 else "episodes"}
-        for m in METRICS:
-            scale = 100.0 if m in ("SR", "CR") else 1.0
-            matrix = np.array([[scale * e[m] for e in eps[:n_eps]] for eps in by_seed.values()])
-            mean, lo, hi = bootstrap_ci(matrix, config.bootstrap, config.confidence,
-                                        derive_seed(0, "bootstrap", method_name, m))
-            row.update({m: mean, f"{m}_lo": lo, f"{m}_hi": hi})
-        rows.append(row)
-    return rows
-
-
-def metrics_markdown(rows: Sequence[dict[str, Any]], confidence: float) -> str:
-    from hcrmp_data.rl.schemas import METRICS
-
-    units = {"SR": "%", "CR": "%", "AS": "m/s", "TD": "m", "TS": "s", "SV": "m/s", "AV": "m/s^2"}
-    head = "| method | paper row | seeds x episodes | " + " | ".join(f"{m} ({units[m]})" for m in METRICS) + " |"
-    lines = [head, "|" + "---|" * (3 + len(METRICS))]
-    for r in rows:
-        cells = [f"{r[m]:.2f} [{r[m + '_lo']:.2f}, {r[m + '_hi']:.2f}]" for m in METRICS]
-        lines.append(f"| {r['method']} | {r['paper_row'] or '-'} | {r['seeds']} x {r['episodes']} | "
-                     + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append(f"Mean [{int(confidence * 100)}% CI]; CIs from a bootstrap over training seeds then episodes "
-                 f"('episodes' only when one seed). Scenario {rows[0]['scenario'] if rows else '-'}, "
-                 f"density {rows[0]['density'] if rows else '-'}. SR + CR need not be 100 (timeouts, off-road).")
-    return "\n".join(lines) + "\n"
-
-
-def metrics_csv(rows: Sequence[dict[str, Any]]) -> str:
-    import csv
-
-    if not rows:
-        return ""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
-
-
-__all__ = ["EVAL_RUN_SEED", "EVAL_SEED_FLAG", "StageResult", "bootstrap_ci", "curve_png", "eval_seeds",
-           "evaluate_checkpoints", "metrics_rows", "misses_table", "open_checkpoint", "resolve_ppo", "train_checkpoint",
-           "train_spec"]
+__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_IMPL", "EPISODE_OUTCOMES", "HINTS_FORMAT", "OUTCOME_COLUMNS",
+           "TRAIN_COMMAND", "misses_table", "open_hints", "reflect_hints", "reflect_weights", "resolve_ppo",
+           "resolve_scm", "train_checkpoint", "train_spec"]

@@ -220,11 +220,10 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
     import torch
 
     from hcrmp_data.rl.envs import make_learner_env
-    from hcrmp_data.rl.policy import load_policy
-    from hcrmp_data.rl.rollout_buffer import push_frame
+    from hcrmp_data.rl.policy import MeanPolicy, load_policy
 
     torch.set_num_threads(1)
-    model = load_policy(policy_path)
+    policy = MeanPolicy(load_policy(policy_path))
     env = make_learner_env(spec)
     episodes: list[dict[str, Any]] = []
     steps: list[dict[str, Any]] = []
@@ -232,12 +231,10 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
     try:
         for j, seed, density in jobs:
             obs, info = env.reset(options={"episode_seed": seed, "density": density, "episode": j})
-            window = np.repeat(np.asarray(obs, np.float32)[None, None], model.cfg.frames, axis=1)
+            policy.reset()
             total, t, done = 0.0, 0, False
             while not done:
-                with torch.no_grad():
-                    action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
-                action = np.clip(action, -1.0, 1.0).astype(np.float32)
+                action = np.clip(policy(obs), -1.0, 1.0).astype(np.float32)
                 ego = env.unwrapped.ego
                 weights = env.hint_weights
                 before = {"time": 0.1 * t, "ego_x": ego.x, "ego_y": ego.y, "ego_heading": ego.heading,
@@ -253,7 +250,6 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
                 total += float(reward)
                 t += 1
                 done = terminated or truncated
-                push_frame(window, np.asarray(obs, np.float32)[None], np.zeros(1, dtype=bool))
             m = info["metrics"]
             plan = env.unwrapped.plan
             episodes.append({**meta, "episode": j, "seed": seed, "sumo_seed": int(plan.sumo_seed),

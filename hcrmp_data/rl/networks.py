@@ -167,8 +167,7 @@ class ActorCritic(nn.Module):
 
     def sample(self, frames: torch.Tensor) -> torch.Tensor:
         """A clamped Beta sample ``x`` in [eps, 1-eps]: store and score this value, not the raw draw."""
-        eps = self.cfg.beta_eps
-        return self.distribution(frames).sample().clamp(eps, 1.0 - eps)
+        return self.draw(frames)[0]
 
     def mean_action(self, frames: torch.Tensor) -> torch.Tensor:
         """Deterministic ``x``: the Beta mean alpha / (alpha + beta), for evaluation."""

@@ -7,37 +7,56 @@ checkpoint loads too.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 
 from hcrmp_data.config import from_dict
 from hcrmp_data.rl.checkpoint import CheckpointError, load_checkpoint
 from hcrmp_data.rl.networks import ActorCritic
-from hcrmp_data.rl.ppo import PPOConfig
-from hcrmp_data.rl.rollout_buffer import push_frame
+from hcrmp_data.rl.ppo import EnvFn, PPOConfig
 
-EnvFn = Callable[[], gym.Env]
+
+class MeanPolicy:
+    """A trained ActorCritic acting by its Beta mean over a window of its last J observations.
+
+    Called like the scripted driver: ``reset()`` at each episode start, then ``policy(obs)`` per step;
+    the first observation of an episode fills the whole window. Evaluation, rollouts with ``--policy``
+    and ``evaluate`` act through it.
+    """
+
+    def __init__(self, model: ActorCritic) -> None:
+        self.model = model
+        self.window: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.window = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float32)
+        if self.window is None:
+            self.window = np.repeat(o[None], self.model.cfg.frames, axis=0)
+        else:
+            self.window = np.concatenate([self.window[1:], o[None]])
+        with torch.no_grad():
+            return self.model.to_env_action(self.model.mean_action(torch.from_numpy(self.window[None])))[0].numpy()
 
 
 def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[float]:
     """Return of one deterministic episode (actions at the Beta mean) per seed."""
     env = env_fn()
+    policy = MeanPolicy(model)
     returns = []
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
-        window = np.repeat(np.asarray(obs, dtype=np.float32)[None, None], model.cfg.frames, axis=1)
+        policy.reset()
         total, done = 0.0, False
         while not done:
-            with torch.no_grad():
-                action = model.to_env_action(model.mean_action(torch.from_numpy(window)))[0].numpy()
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, _ = env.step(policy(obs))
             total += float(reward)
             done = terminated or truncated
-            push_frame(window, np.asarray(obs, dtype=np.float32)[None], np.zeros(1, dtype=bool))
         returns.append(total)
     env.close()
     return returns
@@ -75,4 +94,4 @@ def load_policy(path: str | Path) -> ActorCritic:
     return model.eval()
 
 
-__all__ = ["POLICY_DIR", "checkpoint_dir_of", "evaluate", "load_policy"]
+__all__ = ["POLICY_DIR", "MeanPolicy", "checkpoint_dir_of", "evaluate", "load_policy"]

@@ -40,32 +40,22 @@ class _CheckpointPolicy:
         import torch
 
         from hcrmp_data.errors import ConfigError
-        from hcrmp_data.rl.policy import load_policy
+        from hcrmp_data.rl.policy import MeanPolicy, load_policy
 
         torch.set_num_threads(1)
-        self.torch = torch
         self.model = load_policy(path)
         if self.model.obs_dim != obs_dim:
             raise ConfigError(
                 f"--policy {path}: the checkpoint was trained on {self.model.obs_dim}-entry observations, the "
                 f"env gives {obs_dim} (a hint-augmented policy): roll it out through its evaluation instead"
             )
-        self.frames = self.model.cfg.frames
-        self.window: np.ndarray | None = None
+        self.act = MeanPolicy(self.model)
 
     def reset(self) -> None:
-        self.window = None
+        self.act.reset()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        o = np.asarray(obs, dtype=np.float32)
-        if self.window is None:
-            self.window = np.repeat(o[None], self.frames, axis=0)
-        else:
-            self.window = np.concatenate([self.window[1:], o[None]])
-        with self.torch.no_grad():
-            x = self.model.mean_action(self.torch.from_numpy(self.window[None]))
-            action = self.model.to_env_action(x)[0].numpy()
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+        return np.clip(self.act(obs), -1.0, 1.0).astype(np.float32)
 
 
 def pin_env_threads(n: int = 1) -> None:

@@ -42,6 +42,8 @@ class TrainConfig:
     seed: int = 0  # --seed: the run seed (training episode seeds, init, sampling, SCM draws)
     hint_period: int = 10  # control steps between hints (10 x 0.1 s = the paper's 1 s)
     max_agents: int = 10  # observation slots of the env
+    demo_starts: float = 0.5  # share of training episodes that start where a scripted prefix left off (docs/rl.md)
+    demo_horizon: float = 0.5  # the longest scripted prefix, as a share of the scenario's time limit
     iterations: int = 0  # llm-reward reflection rounds: K revised hints versions, K + 1 trainings (docs/rl.md)
     semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
@@ -60,6 +62,10 @@ class TrainConfig:
                 raise ConfigError(f"train.{name}: must be >= 1, got {getattr(self, name)}")
         if self.semantic_embedder not in ("minilm", "hash", "hybrid"):
             raise ConfigError(f"train.semantic_embedder {self.semantic_embedder!r}: choose minilm, hash or hybrid")
+        for name in ("demo_starts", "demo_horizon"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ConfigError(f"train.{name}: must be a share in [0, 1], got {value!r}")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

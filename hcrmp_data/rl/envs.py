@@ -86,6 +86,8 @@ class EnvSpec:
     cache: dict[str, Any] = field(default_factory=dict)  # CacheConfig fields
     cache_per_episode: bool = False  # evaluation: a fresh memory bank every episode (worker-independent)
     max_agents: int = 10  # observation slots (sim.observation)
+    demo_starts: float = 0.0  # share of training episodes that start after a scripted prefix (module doc)
+    demo_horizon: float = 0.5  # the longest prefix, as a share of the scenario's time limit
 
     def __post_init__(self) -> None:
         get_method(self.method)
@@ -154,7 +156,10 @@ class HintEnv(gym.Wrapper):
         from hcrmp_data.sim.scenarios import make_plan
 
         self._density = density
-        obs, info = self.env.reset(options={"plan": make_plan(self.spec_.scenario, density, episode_seed)})
+        plan = make_plan(self.spec_.scenario, density, episode_seed)
+        obs, info = self.env.reset(options={"plan": plan})
+        if "episode_seed" not in options:
+            obs, info = self._demo_start(plan, obs, info)
         info["density"] = density
         info["episode_id"] = self._episode_id
         self._t = 0
@@ -163,6 +168,28 @@ class HintEnv(gym.Wrapper):
         self._refresh(obs)
         self._annotate(info, obs)
         return self._observe(obs), info
+
+    def _demo_start(self, plan: Any, obs: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        """Drive a share of training episodes' first steps by the scripted driver (reference-state starts).
+
+        The prefix's length is drawn from the plan seed, so an episode is still fully determined by its
+        seed. Its steps are simulated, not learned from: the learner's episode starts at the state where
+        the prefix ends, with the time already spent. A prefix that ends the episode is dropped.
+        """
+        from hcrmp_data.sim.scenarios import SPECS
+        from hcrmp_data.sim.scripted import ScriptedDriver
+        from hcrmp_data.sim.sumo import STEP_LENGTH
+
+        g = rng(plan.seed, "demo-start")
+        if g.random() >= self.spec_.demo_starts:
+            return obs, info
+        longest = max(1, int(self.spec_.demo_horizon * SPECS[plan.scenario].time_limit / STEP_LENGTH))
+        driver = ScriptedDriver(max_agents=self.spec_.max_agents)
+        for _ in range(int(g.integers(1, longest + 1))):
+            obs, _, terminated, truncated, _ = self.env.step(driver(obs))
+            if terminated or truncated:
+                return self.env.reset(options={"plan": plan})
+        return obs, info
 
     def _fixed_density(self) -> str:
         return "medium" if self.spec_.density == "mixed" else self.spec_.density

@@ -50,7 +50,7 @@ if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 CHECKPOINT_FORMAT = 2  # policy/ names its manifest checkpoint.json: store scans take any manifest.json for an artifact
-CHECKPOINT_IMPL = 4  # bump when training writes other bytes for the same config (4: efficiency peaks at the limit)
+CHECKPOINT_IMPL = 5  # bump when training writes other bytes for the same config (5: one throttle/brake gain, scripted-prefix starts)
 HINTS_FORMAT = 1  # the hints artifact format this stage reads
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
                    "miss->fallback": "hint_missed", "miss->default": "hint_missed",
@@ -161,7 +161,8 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
                              total_steps=ppo.n_updates * ppo.batch_size, steps_done=start_update * ppo.batch_size,
                              episode_base=start_update * ppo.batch_size, hint_period=config.hint_period,
                              hints=str(hints_artifact.path) if hints_artifact is not None else None,
-                             home=home_str, cache=scm, max_agents=config.max_agents)
+                             home=home_str, cache=scm, max_agents=config.max_agents,
+                             demo_starts=config.demo_starts, demo_horizon=config.demo_horizon)
                      for i in range(ppo.n_envs)]
             semantic = config.semantic_embedder if method.reward == "semantic" else None
 

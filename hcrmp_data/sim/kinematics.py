@@ -1,6 +1,12 @@
 """The ego's kinematic bicycle model: what the two normalised actions do to the car.
 
-Action[0] in [-1, 1]: throttle (> 0, up to ``max_accel``) or brake (< 0, up to ``max_brake``).
+Action[0] in [-1, 1]: the longitudinal command, an acceleration of ``action * max_brake`` that the
+powertrain caps at ``max_accel``: brake below 0 (full brake at -1), throttle above (full throttle from
+``max_accel / max_brake`` = 0.375 on). One gain both ways makes the map linear around zero, so that
+noise which is symmetric about a command does not change the mean acceleration. With the two pedals
+on their own scales (3 m/s^2 at +1, 8 at -1), a stochastic policy's noise braked on average, and the
+Beta mean, which evaluation acts by, did not: trained policies relied on that braking behind the
+truck and drove into it when evaluated (docs/rl.md, "Learning to drive").
 Action[1] in [-1, 1]: steering command, a target front-wheel angle as a share of the angle available
 at the current speed: the smaller of ``max_steer`` and the grip limit, the angle at which lateral
 acceleration reaches ``max_lat_accel``. The target is reached at ``max_steer_rate``. Speeds are
@@ -60,7 +66,7 @@ def steer_limit(speed: float, limits: VehicleLimits) -> float:
 
 def step(state: EgoState, throttle: float, steer_cmd: float, dt: float, limits: VehicleLimits) -> EgoState:
     """Advance the ego by ``dt`` seconds under a normalised action (kinematic bicycle at the centre)."""
-    accel = throttle * (limits.max_accel if throttle >= 0 else limits.max_brake)
+    accel = min(throttle * limits.max_brake, limits.max_accel)
     speed = min(max(state.speed + accel * dt, 0.0), limits.max_speed)
     accel = (speed - state.speed) / dt  # the acceleration that actually happened
     grip = steer_limit(speed, limits)

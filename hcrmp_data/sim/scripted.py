@@ -107,8 +107,8 @@ class ScriptedDriver:
             acc = acc_here
         lateral_error = self._target * LANE_WIDTH - offset
         steer = self._pure_pursuit(v, lateral_error, heading_err)
-        throttle = float(np.clip(acc / self.limits.max_accel if acc >= 0 else acc / self.limits.max_brake, -1, 1))
-        accel = throttle * (self.limits.max_accel if throttle >= 0 else self.limits.max_brake)
+        throttle = float(np.clip(acc / self.limits.max_brake, -1, 1))  # kinematics.step's one gain
+        accel = min(throttle * self.limits.max_brake, self.limits.max_accel)
         speed_next = max(v + accel * STEP_LENGTH, 0.0)  # the speed at which the env grip-limits the angle
         steer_cmd = steer / steer_limit(speed_next, self.limits)  # the angle as a share of the available one
         return np.array([throttle, np.clip(steer_cmd, -1, 1)], dtype=np.float32)

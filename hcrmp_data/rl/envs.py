@@ -8,6 +8,11 @@
   The density of an episode is the asked one, a uniform draw for ``mixed``, or the curriculum's
   (``methods.curriculum_density`` of the share of the budget spent: all envs step in lockstep, so
   ``local steps * n_envs`` is the run's env-step count, whatever the worker count).
+* **Scripted-prefix starts.** A share ``demo_starts`` of training episodes (drawn from each episode's
+  seed) first runs the scripted driver for up to ``demo_horizon`` of the time limit, and the learner's
+  episode starts where it stopped: DeepMimic's reference-state initialisation, with the scripted
+  driver as the reference. The learner then sees the states of an overtake or a merge that its own
+  exploration would rarely reach. Evaluation episodes never have a prefix.
 * **Hints.** At every hint period (step 0, 10, 20, ... = each simulated second) it turns the raw
   observation into a condition (``hints.conditions.condition_from_obs``) and asks its Semantic Cache;
   the hint is held until the next period. The policy's observation is

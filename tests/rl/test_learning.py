@@ -1,12 +1,13 @@
 """Learning is a behaviour: a short ppo run on an easy cell must drive better at its end than at its start.
 
-One run of 24 updates with the shared defaults (4 envs x 256 steps: 24,576 env steps, about a minute
-and a half on the 2-core machine) on overtaking at low density, read from the checkpoint's curve
-table. Measured here (seed 0): over the first 4 updates 86% of the episodes leave the road and the
-mean return is -9.2; over the last 8 none leaves the road and the return is -6.6 (the policy keeps
-its lane; passing the truck comes later, by about 60k steps: benchmarks/learn). The learner and
-reward this version replaced gave, on the same run, 89% off the road at the start, still 53% over
-the last 8 updates, and a return that fell from -11.8 to -15.6: both assertions below fail on it.
+One run of 24 updates with the shared defaults (4 envs x 256 steps: 24,576 env steps, 44 s on the
+quiet 2-core machine, about 2.5 min under load) on overtaking at low density, read from the
+checkpoint's curve table. Measured here (seed 0, version 5: one throttle/brake gain, scripted-prefix
+starts): over the first 4 updates 87% of the episodes leave the road and the mean return is -8.1; over
+the last 8, 12% and -1.4, and 34% succeed (counting the episodes that start after a scripted prefix).
+Version 4 gave 86% -> 0% and -9.2 -> -6.6. The learner and reward before issue 13 gave, on the same
+run, 89% off the road at the start, still 53% over the last 8 updates, and a return that fell from
+-11.8 to -15.6: both assertions below fail on it.
 """
 
 from __future__ import annotations

@@ -62,10 +62,11 @@ class TrainConfig:
                 raise ConfigError(f"train.{name}: must be >= 1, got {getattr(self, name)}")
         if self.semantic_embedder not in ("minilm", "hash", "hybrid"):
             raise ConfigError(f"train.semantic_embedder {self.semantic_embedder!r}: choose minilm, hash or hybrid")
-        for name in ("demo_starts", "demo_horizon"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
-                raise ConfigError(f"train.{name}: must be a share in [0, 1], got {value!r}")
+        if not isinstance(self.demo_starts, (int, float)) or not 0.0 <= self.demo_starts <= 1.0:
+            raise ConfigError(f"train.demo_starts: must be a share in [0, 1] (0: no prefix), got {self.demo_starts!r}")
+        if not isinstance(self.demo_horizon, (int, float)) or not 0.0 < self.demo_horizon <= 1.0:
+            raise ConfigError(f"train.demo_horizon: must be a share in (0, 1] of the time limit, got {self.demo_horizon!r}; "
+                              "to train without prefixes set demo_starts = 0")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

@@ -189,7 +189,7 @@ class HintEnv(gym.Wrapper):
         if g.random() >= self.spec_.demo_starts:
             return obs, info
         longest = max(1, int(self.spec_.demo_horizon * SPECS[plan.scenario].time_limit / STEP_LENGTH))
-        driver = ScriptedDriver(max_agents=self.spec_.max_agents)
+        driver = ScriptedDriver(limits=self.env.unwrapped.limits, max_agents=self.spec_.max_agents)
         for _ in range(int(g.integers(1, longest + 1))):
             obs, _, terminated, truncated, _ = self.env.step(driver(obs))
             if terminated or truncated:

@@ -56,7 +56,8 @@ def test_no_prefix_at_zero(sumo_env: HcrmpDrivingEnv) -> None:
     assert all(s == (1.0, 150.0, 1.6) for s in starts(env, 4))
 
 
-@pytest.mark.parametrize("field", ["demo_starts", "demo_horizon"])
-def test_shares_outside_zero_to_one_are_refused(field: str) -> None:
+@pytest.mark.parametrize(("field", "value"), [("demo_starts", 1.5), ("demo_starts", -0.1), ("demo_horizon", 1.5),
+                                              ("demo_horizon", 0.0)])
+def test_shares_outside_their_range_are_refused(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=f"train.{field}"):
-        TrainConfig(method="ppo", **{field: 1.5})
+        TrainConfig(method="ppo", **{field: value})

@@ -65,8 +65,8 @@ class TrainConfig:
         if not isinstance(self.demo_starts, (int, float)) or not 0.0 <= self.demo_starts <= 1.0:
             raise ConfigError(f"train.demo_starts: must be a share in [0, 1] (0: no prefix), got {self.demo_starts!r}")
         if not isinstance(self.demo_horizon, (int, float)) or not 0.0 < self.demo_horizon <= 1.0:
-            raise ConfigError(f"train.demo_horizon: must be a share in (0, 1] of the time limit, got {self.demo_horizon!r}; "
-                              "to train without prefixes set demo_starts = 0")
+            raise ConfigError(f"train.demo_horizon: must be a share in (0, 1] of the time limit, got "
+                              f"{self.demo_horizon!r}; to train without prefixes set demo_starts = 0")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

@@ -234,7 +234,7 @@ def _episodes_worker(policy_path: str, spec: Any, jobs: Sequence[tuple[int, int,
             policy.reset()
             total, t, done = 0.0, 0, False
             while not done:
-                action = np.clip(policy(obs), -1.0, 1.0).astype(np.float32)
+                action = policy(obs)
                 ego = env.unwrapped.ego
                 weights = env.hint_weights
                 before = {"time": 0.1 * t, "ego_x": ego.x, "ego_y": ego.y, "ego_heading": ego.heading,

@@ -22,9 +22,9 @@ from hcrmp_data.rl.ppo import EnvFn, PPOConfig
 class MeanPolicy:
     """A trained ActorCritic acting by its Beta mean over a window of its last J observations.
 
-    Called like the scripted driver: ``reset()`` at each episode start, then ``policy(obs)`` per step;
-    the first observation of an episode fills the whole window. Evaluation, rollouts with ``--policy``
-    and ``evaluate`` act through it.
+    Called like the scripted driver: ``reset()`` at each episode start, then ``policy(obs)`` per step
+    (a float32 action inside the action box); the first observation of an episode fills the whole
+    window. Evaluation, rollouts with ``--policy`` and ``evaluate`` act through it.
     """
 
     def __init__(self, model: ActorCritic) -> None:
@@ -41,7 +41,9 @@ class MeanPolicy:
         else:
             self.window = np.concatenate([self.window[1:], o[None]])
         with torch.no_grad():
-            return self.model.to_env_action(self.model.mean_action(torch.from_numpy(self.window[None])))[0].numpy()
+            action = self.model.to_env_action(self.model.mean_action(torch.from_numpy(self.window[None])))[0]
+        return np.clip(action.numpy(), self.model.act_low.numpy(), (self.model.act_low + self.model.act_scale).numpy(),
+                       dtype=np.float32)
 
 
 def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[float]:

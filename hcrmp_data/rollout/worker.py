@@ -55,7 +55,7 @@ class _CheckpointPolicy:
         self.act.reset()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip(self.act(obs), -1.0, 1.0).astype(np.float32)
+        return self.act(obs)
 
 
 def pin_env_threads(n: int = 1) -> None:

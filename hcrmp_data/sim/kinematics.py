@@ -64,9 +64,14 @@ def steer_limit(speed: float, limits: VehicleLimits) -> float:
     return min(limits.max_steer, math.atan(limits.max_lat_accel * limits.wheelbase / v_sq))
 
 
+def command_accel(throttle: float, limits: VehicleLimits) -> float:
+    """The acceleration a longitudinal command asks for (m/s^2): one gain both ways, capped by the powertrain."""
+    return min(throttle * limits.max_brake, limits.max_accel)
+
+
 def step(state: EgoState, throttle: float, steer_cmd: float, dt: float, limits: VehicleLimits) -> EgoState:
     """Advance the ego by ``dt`` seconds under a normalised action (kinematic bicycle at the centre)."""
-    accel = min(throttle * limits.max_brake, limits.max_accel)
+    accel = command_accel(throttle, limits)
     speed = min(max(state.speed + accel * dt, 0.0), limits.max_speed)
     accel = (speed - state.speed) / dt  # the acceleration that actually happened
     grip = steer_limit(speed, limits)

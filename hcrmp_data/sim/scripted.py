@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hcrmp_data.sim import observation as ob
-from hcrmp_data.sim.kinematics import VehicleLimits, steer_limit
+from hcrmp_data.sim.kinematics import VehicleLimits, command_accel, steer_limit
 from hcrmp_data.sim.scenarios import LANE_WIDTH
 from hcrmp_data.sim.sumo import STEP_LENGTH
 
@@ -107,8 +107,8 @@ class ScriptedDriver:
             acc = acc_here
         lateral_error = self._target * LANE_WIDTH - offset
         steer = self._pure_pursuit(v, lateral_error, heading_err)
-        throttle = float(np.clip(acc / self.limits.max_brake, -1, 1))  # kinematics.step's one gain
-        accel = min(throttle * self.limits.max_brake, self.limits.max_accel)
+        throttle = float(np.clip(acc / self.limits.max_brake, -1, 1))  # the inverse of command_accel's gain
+        accel = command_accel(throttle, self.limits)
         speed_next = max(v + accel * STEP_LENGTH, 0.0)  # the speed at which the env grip-limits the angle
         steer_cmd = steer / steer_limit(speed_next, self.limits)  # the angle as a share of the available one
         return np.array([throttle, np.clip(steer_cmd, -1, 1)], dtype=np.float32)

@@ -4,12 +4,15 @@ The env reports each component in ``info["rewards"]`` and a scalar reward that i
 sum ``sum_i w_i r_i`` with the weights of ``RewardWeights`` (all three required: a missing weight is
 an error, never a silent zero). Components per 0.1 s step:
 
-    safety      -10 on collision or leaving the road (terminal), else -0.1 * risk, where
-                risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent ahead in the ego lane
-                or, where the ego's lane ends (merging's acceleration lane), for that end, whichever is larger
+    safety      -0.1 * risk, where risk = clip((2 s - TTC) / 2 s, 0, 1) for the nearest visible agent
+                ahead in the ego lane or, where the ego's lane ends (merging's acceleration lane), for
+                that end, whichever is larger (no risk term on the step that ends by a crash)
     efficiency  0.1 * min(p, 2 - p) with p = progress along the road / (speed limit * dt), clipped at
-                -0.1 (its peak 0.1 is at the speed limit), minus a time cost of 0.02; +1 on success
+                -0.1 (its peak 0.1 is at the speed limit)
     comfort     -0.01 * min(1, (a_long / 3)^2 + (jerk / 10)^2 + (a_lat / 3)^2), units m/s^2 and m/s^3
+    + the task  a third of it in each component: a time cost of 0.02 every step, and on the last step
+                -10 for a collision or leaving the road, +1 for reaching the goal (the env's summed
+                reward gets the task in full)
 
 The scales are chosen so that each term ranks behaviours the way a driver would:
 
@@ -23,6 +26,13 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
   (a tent, as CARLA agents' target-speed terms). With progress merely capped at the limit a faster car
   loses nothing and reaches the goal sooner, and trained policies learn to drive 30-35 m/s on 25 m/s
   roads into the traffic ahead.
+* The task is every critic's. Multi-critic methods weight the critics by lambda (Eq. 2). With the
+  crash penalty in safety alone and the goal's bonus and the time cost in efficiency (version 5), an
+  LLM's safety-heavy lambda (0.6-0.7) made a crash about 5 times dearer against progress and waiting
+  5 times cheaper than ppo's summed reward does, and hcrmp learned to stop and wait for the time limit
+  in 7 of 9 cells (docs/rl.md, "Version 6"). Shared, ``sum_i lambda_i r_i`` carries a third of the task
+  whatever lambda is: lambda chooses how to drive (risk against progress against comfort), not
+  whether to finish. Methods with one critic sum the components and see the same reward as before.
 * Time costs: without the time cost a car standing still until the time limit pays nothing, and under
   a noisy policy that beats driving, which risks the terminal penalty. With it standing still costs
   0.02 per step, at most 0.02 / (1 - gamma) = 2 discounted at gamma 0.99: still far less than a crash,
@@ -38,9 +48,10 @@ from hcrmp_data.config import unknown_and_missing
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.names import COMPONENTS
 
-TERMINAL_PENALTY = 10.0  # safety on a collision or leaving the road (see the module docstring)
+TERMINAL_PENALTY = 10.0  # the task's outcome on a collision or leaving the road (see the module docstring)
+SUCCESS_BONUS = 1.0  # the task's outcome on reaching the goal
 COMFORT_SCALE = 0.01  # the largest comfort penalty per step, a tenth of the best efficiency reward
-TIME_COST = 0.02  # efficiency paid per step: driving slower than a fifth of the speed limit is a loss
+TIME_COST = 0.02  # the task's cost per step, shared by the critics: driving slower than a fifth of the limit loses
 # A change to any of them must bump the rollout, checkpoint and eval implementation versions, which put it in their ids
 
 
@@ -80,9 +91,12 @@ DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)
 def components(*, collided: bool, off_road: bool, success: bool, risk: float, progress: float,
                speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
     """The three reward components of one step (see module docstring for the definitions)."""
-    safety = -TERMINAL_PENALTY if (collided or off_road) else -0.1 * risk
+    failed = collided or off_road
+    task = -TIME_COST + (-TERMINAL_PENALTY if failed else (SUCCESS_BONUS if success else 0.0))
+    share_of_task = task / len(COMPONENTS)
+    safety = (0.0 if failed else -0.1 * risk) + share_of_task
     share = progress / (speed_limit * dt)  # 1.0 = driving at the speed limit
-    efficiency = max(-0.1, 0.1 * min(share, 2.0 - share)) - TIME_COST + (1.0 if success else 0.0)
+    efficiency = max(-0.1, 0.1 * min(share, 2.0 - share)) + share_of_task
     effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
-    comfort = -COMFORT_SCALE * min(1.0, effort)
+    comfort = -COMFORT_SCALE * min(1.0, effort) + share_of_task
     return {"safety": safety, "efficiency": efficiency, "comfort": comfort}

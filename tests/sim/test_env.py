@@ -101,7 +101,7 @@ def test_collision_terminates_with_metrics(make) -> None:  # noqa: ANN001
     assert terminated and info["outcome"] == "collision"
     assert info["collided_with"] == ["slow.0"]
     assert info["metrics"]["CR"] == 1.0 and info["metrics"]["SR"] == 0.0
-    assert info["rewards"]["safety"] == -10.0
+    assert info["rewards"]["safety"] == pytest.approx(-(10.0 + 0.02) / 3)  # its third of the task, no risk term
     with pytest.raises(Exception, match="reset"):
         env.step(np.zeros(2, dtype=np.float32))
 

@@ -93,10 +93,10 @@ def components(*, collided: bool, off_road: bool, success: bool, risk: float, pr
     """The three reward components of one step (see module docstring for the definitions)."""
     failed = collided or off_road
     task = -TIME_COST + (-TERMINAL_PENALTY if failed else (SUCCESS_BONUS if success else 0.0))
-    share_of_task = task / len(COMPONENTS)
-    safety = (0.0 if failed else -0.1 * risk) + share_of_task
+    task_third = task / len(COMPONENTS)
+    safety = (0.0 if failed else -0.1 * risk) + task_third
     share = progress / (speed_limit * dt)  # 1.0 = driving at the speed limit
-    efficiency = max(-0.1, 0.1 * min(share, 2.0 - share)) + share_of_task
+    efficiency = max(-0.1, 0.1 * min(share, 2.0 - share)) + task_third
     effort = (accel / 3.0) ** 2 + (jerk / 10.0) ** 2 + (lat_accel / 3.0) ** 2
-    comfort = -COMFORT_SCALE * min(1.0, effort) + share_of_task
+    comfort = -COMFORT_SCALE * min(1.0, effort) + task_third
     return {"safety": safety, "efficiency": efficiency, "comfort": comfort}

@@ -31,7 +31,7 @@ from hcrmp_data.store.result import StageResult
 from hcrmp_data.workers import spawn_pool
 
 EVAL_FORMAT = 1
-EVAL_IMPL = 6  # bump when evaluation writes other rows for the same inputs (6: the outcome shared by every critic)
+EVAL_IMPL = 6  # bump when evaluation writes other rows for the same inputs (6: the task shared by the critics)
 EVAL_RUN_SEED = 20_240_501  # the SCM draws of evaluation: the same for every method (paired comparisons)
 EVAL_SEED_FLAG = 1 << 31  # evaluation plan seeds have this bit set; training seeds never do
 

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 ROLLOUT_KIND = "rollout"
 FORMAT_VERSION = 1  # tables episodes, steps, agents, conditions as in rollout/schemas.py
-IMPL_VERSION = 6  # bump when this stage writes other rows for the same config (6: the outcome shared by every critic)
+IMPL_VERSION = 6  # bump when this stage writes other rows for the same config (6: the task shared by the critics)
 COMMAND = "hcrmp-data rollout"
 
 

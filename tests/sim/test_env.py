@@ -11,7 +11,7 @@ from hcrmp_data.errors import ConfigError, SimulationError
 from hcrmp_data.sim import ENV_IDS
 from hcrmp_data.sim.env import InvalidActionError
 from hcrmp_data.sim.observation import obs_fields, obs_size
-from hcrmp_data.sim.rewards import COMPONENTS, RewardWeights
+from hcrmp_data.sim.rewards import COMPONENTS, TERMINAL_PENALTY, TIME_COST, RewardWeights
 from hcrmp_data.sim.scripted import ScriptedDriver
 
 
@@ -101,7 +101,7 @@ def test_collision_terminates_with_metrics(make) -> None:  # noqa: ANN001
     assert terminated and info["outcome"] == "collision"
     assert info["collided_with"] == ["slow.0"]
     assert info["metrics"]["CR"] == 1.0 and info["metrics"]["SR"] == 0.0
-    assert info["rewards"]["safety"] == pytest.approx(-(10.0 + 0.02) / 3)  # its third of the task, no risk term
+    assert info["rewards"]["safety"] == pytest.approx(-(TERMINAL_PENALTY + TIME_COST) / 3)  # its third of the task
     with pytest.raises(Exception, match="reset"):
         env.step(np.zeros(2, dtype=np.float32))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hcrmp_data.names import COMPONENTS
 from hcrmp_data.sim.rewards import SUCCESS_BONUS, TERMINAL_PENALTY, TIME_COST, components
 
 LIMIT, DT = 25.0, 0.1
@@ -46,7 +47,8 @@ def test_success_pays_once_and_a_crash_outweighs_waiting() -> None:
 def test_risk_is_safety_progress_is_efficiency() -> None:
     assert step(risk=1.0)["safety"] - step()["safety"] == pytest.approx(-0.1)
     assert step(LIMIT)["efficiency"] - step()["efficiency"] == pytest.approx(0.1)
-    assert step(LIMIT)["safety"] == step()["safety"] and step(risk=1.0)["efficiency"] == step()["efficiency"]
+    assert step(LIMIT)["safety"] == step()["safety"]
+    assert step(risk=1.0)["efficiency"] == step()["efficiency"]
 
 
 @pytest.mark.parametrize("weights", [(1 / 3, 1 / 3, 1 / 3), (0.7, 0.15, 0.15), (0.1, 0.8, 0.1), (1.0, 0.0, 0.0)])
@@ -56,7 +58,8 @@ def test_the_task_weighs_the_same_under_any_critic_weights(weights: tuple[float,
     lam = np.array(weights)
 
     def weighted(**kw: object) -> float:
-        return float(lam @ np.array(list(step(**kw).values())))
+        rewards = step(**kw)
+        return float(lam @ np.array([rewards[c] for c in COMPONENTS]))
 
     assert weighted() == pytest.approx(-TIME_COST / 3)
     assert weighted(collided=True) - weighted() == pytest.approx(-TERMINAL_PENALTY / 3)

@@ -30,6 +30,9 @@ class MeanPolicy:
     def __init__(self, model: ActorCritic) -> None:
         self.model = model
         self.window: np.ndarray | None = None
+        # the action box, once: the clip below runs every evaluation and rollout step
+        self._low = model.act_low.numpy().copy()
+        self._high = (model.act_low + model.act_scale).numpy()
 
     def reset(self) -> None:
         self.window = None
@@ -42,8 +45,7 @@ class MeanPolicy:
             self.window = np.concatenate([self.window[1:], o[None]])
         with torch.no_grad():
             action = self.model.to_env_action(self.model.mean_action(torch.from_numpy(self.window[None])))[0]
-        return np.clip(action.numpy(), self.model.act_low.numpy(), (self.model.act_low + self.model.act_scale).numpy(),
-                       dtype=np.float32)
+        return np.clip(action.numpy(), self._low, self._high, dtype=np.float32)
 
 
 def evaluate(model: ActorCritic, env_fn: EnvFn, seeds: Sequence[int]) -> list[float]:

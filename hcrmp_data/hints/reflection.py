@@ -5,9 +5,9 @@ The prompt states the episode outcomes of the last training round and the mean w
 reply is one JSON object of multiplicative factors, ``{"safety": f, "efficiency": f, "comfort": f}``
 with each f in [0.25, 4]. The hints backend answers it: ``openai`` sends it to the chat server,
 ``surrogate`` (offline, deterministic) answers with its rule (safety grows with the share of crashes and
-off-road ends, efficiency with the share of timeouts). A reply that does not parse falls back to that
-rule, and the status says so. Either way the prompt, the reply text and the factors are recorded in
-the revised hints artifact's config.
+off-road ends, efficiency with the share of timeouts and standing ends, ``rl.envs``). A reply that does
+not parse falls back to that rule, and the status says so. Either way the prompt, the reply text and
+the factors are recorded in the revised hints artifact's config.
 """
 
 from __future__ import annotations
@@ -47,10 +47,10 @@ class Reflection:
 
 
 def feedback_shares(outcomes: dict[str, int]) -> dict[str, float]:
-    """Safety: share of episodes that crashed or left the road; efficiency: share that timed out."""
+    """Safety: share of episodes that crashed or left the road; efficiency: share that timed out or stood."""
     n = max(sum(outcomes.values()), 1)
     return {"safety": (outcomes.get("collision", 0) + outcomes.get("off_road", 0)) / n,
-            "efficiency": outcomes.get("timeout", 0) / n, "comfort": 0.0}
+            "efficiency": (outcomes.get("timeout", 0) + outcomes.get("stuck", 0)) / n, "comfort": 0.0}
 
 
 def rule_factors(outcomes: dict[str, int]) -> dict[str, float]:

@@ -44,6 +44,7 @@ class TrainConfig:
     max_agents: int = 10  # observation slots of the env
     demo_starts: float = 0.5  # share of training episodes that start where a scripted prefix left off (docs/rl.md)
     demo_horizon: float = 0.5  # the longest scripted prefix, as a share of the scenario's time limit
+    stuck_limit: float = 10.0  # s: a training episode whose ego stands this long ends as a failure (rl.envs); 0: never
     iterations: int = 0  # llm-reward reflection rounds: K revised hints versions, K + 1 trainings (docs/rl.md)
     semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
@@ -67,6 +68,9 @@ class TrainConfig:
         if not isinstance(self.demo_horizon, (int, float)) or not 0.0 < self.demo_horizon <= 1.0:
             raise ConfigError(f"train.demo_horizon: must be a share in (0, 1] of the time limit, got "
                               f"{self.demo_horizon!r}; to train without prefixes set demo_starts = 0")
+        if not isinstance(self.stuck_limit, (int, float)) or not self.stuck_limit >= 0.0:
+            raise ConfigError(f"train.stuck_limit: must be seconds >= 0 (0: never end a standing episode), got "
+                              f"{self.stuck_limit!r}")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

@@ -13,6 +13,12 @@
   episode starts where it stopped: DeepMimic's reference-state initialisation, with the scripted
   driver as the reference. The learner then sees the states of an overtake or a merge that its own
   exploration would rarely reach. Evaluation episodes never have a prefix.
+* **Standing episodes end.** A training episode in which the ego has stood (speed below
+  ``STUCK_SPEED``) for ``stuck_limit`` seconds in a row ends there (``terminated``, outcome ``stuck``)
+  with the failure's penalty, as a crash: Roach's and CaRL's "blocked" episodes in CARLA. Without it a
+  learner that still fails at a merge or a crossing finds that stopping short of it and waiting for
+  the time limit costs least, and stops learning (docs/rl.md, "Version 7"). Evaluation episodes run to
+  the time limit, where standing counts as a timeout, as the paper's metrics count it.
 * **Hints.** At every hint period (step 0, 10, 20, ... = each simulated second) it turns the raw
   observation into a condition (``hints.conditions.condition_from_obs``) and asks its Semantic Cache;
   the hint is held until the next period. The policy's observation is
@@ -52,6 +58,7 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
 EQUAL = np.full(WEIGHTS_DIM, 1.0 / WEIGHTS_DIM)
+STUCK_SPEED = 1.0  # m/s: below it the ego counts as standing (the scripted driver's successful stops last <= 4 s)
 _SEED_SPACE = 2**31 - 1  # training plan seeds lie in [0, 2**31 - 1)
 
 
@@ -93,6 +100,7 @@ class EnvSpec:
     max_agents: int = 10  # observation slots (sim.observation)
     demo_starts: float = 0.0  # share of training episodes that start after a scripted prefix (module doc)
     demo_horizon: float = 0.5  # the longest prefix, as a share of the scenario's time limit
+    stuck_limit: float = 0.0  # s standing that end a training episode as a failure (module doc); 0: never
 
     def __post_init__(self) -> None:
         get_method(self.method)
@@ -143,6 +151,8 @@ class HintEnv(gym.Wrapper):
         self._density = spec.density
         self._features = np.zeros(extra, np.float32)
         self._weights = EQUAL.copy()
+        self._training = False  # the current episode is a training one (not evaluation's fixed seed)
+        self._stood = 0  # steps in a row the ego has stood
 
     # ---- episodes --------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: ANN201
@@ -168,6 +178,8 @@ class HintEnv(gym.Wrapper):
         info["density"] = density
         info["episode_id"] = self._episode_id
         self._t = 0
+        self._training = "episode_seed" not in options
+        self._stood = 0
         if self.method.needs_hints and self.spec_.cache_per_episode:
             self._retire_source()
         self._refresh(obs)
@@ -196,6 +208,24 @@ class HintEnv(gym.Wrapper):
                 return self.env.reset(options={"plan": plan})
         return obs, info
 
+    def _end_if_stuck(self, reward: float, info: dict[str, Any]) -> tuple[bool, float]:
+        """Count the steps the ego has stood; at ``stuck_limit`` end the episode as a failure (module doc).
+
+        The failure's penalty is the crash's, shared by the components as the task is (``sim.rewards``),
+        so every method, one critic or three, sees it as it sees a crash.
+        """
+        from hcrmp_data.sim.rewards import TERMINAL_PENALTY
+        from hcrmp_data.sim.sumo import STEP_LENGTH
+
+        env = self.env.unwrapped
+        self._stood = self._stood + 1 if env.ego.speed < STUCK_SPEED else 0
+        if self._stood * STEP_LENGTH < self.spec_.stuck_limit - 1e-9:
+            return False, reward
+        penalty = {c: -TERMINAL_PENALTY / len(COMPONENTS) for c in COMPONENTS}
+        info["rewards"] = {c: info["rewards"][c] + penalty[c] for c in COMPONENTS}
+        info["outcome"] = "stuck"
+        return True, reward + env.weights.combine(penalty)
+
     def _fixed_density(self) -> str:
         return "medium" if self.spec_.density == "mixed" else self.spec_.density
 
@@ -211,6 +241,8 @@ class HintEnv(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._t += 1
         self._local_steps += 1
+        if self._training and self.spec_.stuck_limit > 0 and not (terminated or truncated):
+            terminated, reward = self._end_if_stuck(float(reward), info)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))
             self._outcomes[outcome] = self._outcomes.get(outcome, 0) + 1
@@ -284,7 +316,7 @@ class HintEnv(gym.Wrapper):
             self._source = None
 
     def drain_outcomes(self) -> dict[str, int]:
-        """Episode outcomes (success, collision, off_road, timeout) counted since the last call."""
+        """Episode outcomes (success, collision, off_road, timeout, stuck) counted since the last call."""
         out, self._outcomes = self._outcomes, {}
         return out
 

@@ -50,13 +50,13 @@ if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 CHECKPOINT_FORMAT = 2  # policy/ names its manifest checkpoint.json: store scans take any manifest.json for an artifact
-CHECKPOINT_IMPL = 6  # bump when training writes other bytes for the same config (6: the task shared by the critics)
+CHECKPOINT_IMPL = 7  # bump when training writes other bytes for the same config (7: standing episodes end as failures)
 HINTS_FORMAT = 1  # the hints artifact format this stage reads
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
                    "miss->fallback": "hint_missed", "miss->default": "hint_missed",
                    "bank_empty->default": "hint_default"}  # hint_missed: the hints lacked the condition
 TRAIN_COMMAND = "hcrmp-data train"
-EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout")  # info["outcome"]: the curve's share_* columns
+EPISODE_OUTCOMES = ("success", "collision", "off_road", "timeout", "stuck")  # info["outcome"]: the share_* columns
 
 
 def resolve_ppo(config: TrainConfig, method: Method) -> PPOConfig:
@@ -162,7 +162,8 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
                              episode_base=start_update * ppo.batch_size, hint_period=config.hint_period,
                              hints=str(hints_artifact.path) if hints_artifact is not None else None,
                              home=home_str, cache=scm, max_agents=config.max_agents,
-                             demo_starts=config.demo_starts, demo_horizon=config.demo_horizon)
+                             demo_starts=config.demo_starts, demo_horizon=config.demo_horizon,
+                             stuck_limit=config.stuck_limit)
                      for i in range(ppo.n_envs)]
             semantic = config.semantic_embedder if method.reward == "semantic" else None
 

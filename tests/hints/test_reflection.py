@@ -24,6 +24,10 @@ def test_surrogate_answers_with_its_rule() -> None:
     assert "collision 2" in answer.prompt and "safety 0.500" in answer.prompt
 
 
+def test_standing_ends_count_against_efficiency_as_timeouts_do() -> None:
+    assert rule_factors({"success": 2, "timeout": 1, "stuck": 1}) == {"safety": 1.0, "efficiency": 1.5, "comfort": 1.0}
+
+
 @pytest.mark.parametrize(("text", "expected"), [
     ('{"safety": 2, "efficiency": 0.5, "comfort": 1}', {"safety": 2.0, "efficiency": 0.5, "comfort": 1.0}),
     ('Sure:\n```json\n{"safety": 1.5, "efficiency": 1, "comfort": 0.8}\n```', {"safety": 1.5, "efficiency": 1.0,

@@ -1,0 +1,73 @@
+"""Standing training episodes end as failures; evaluation episodes run to the time limit.
+
+On real SUMO (one env in this process), with the brake held from the start: the car stops, and a
+training episode ends ``stuck_limit`` seconds later with the crash's penalty on every component.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import COMPONENTS
+from hcrmp_data.rl.config import TrainConfig
+from hcrmp_data.rl.envs import STUCK_SPEED, EnvSpec, HintEnv
+from hcrmp_data.sim.env import HcrmpDrivingEnv
+from hcrmp_data.sim.rewards import TERMINAL_PENALTY
+from hcrmp_data.sim.scenarios import SPECS
+from hcrmp_data.sim.sumo import STEP_LENGTH
+
+BRAKE = np.array([-1.0, 0.0], np.float32)
+
+
+@pytest.fixture
+def sumo_env(tmp_path: Path) -> Iterator[HcrmpDrivingEnv]:
+    env = HcrmpDrivingEnv("overtaking", "low", log_dir=tmp_path)
+    yield env
+    env.close()
+
+
+def brake_until_done(env: HintEnv) -> tuple[int, int, dict]:
+    """Hold the brake: (steps, steps at which the ego first stood, the last step's info)."""
+    steps, stood_at = 0, -1
+    while True:
+        _, _, terminated, truncated, info = env.step(BRAKE)
+        steps += 1
+        if stood_at < 0 and env.unwrapped.ego.speed < STUCK_SPEED:
+            stood_at = steps
+        if terminated or truncated:
+            return steps, stood_at, info
+
+
+def test_a_standing_training_episode_ends_with_the_crash_penalty(sumo_env: HcrmpDrivingEnv) -> None:
+    env = HintEnv(sumo_env, EnvSpec("mc-ppo", "overtaking", "low", 0, stuck_limit=10.0))
+    env.reset(seed=1)
+    steps, stood_at, info = brake_until_done(env)
+    assert info["outcome"] == "stuck"
+    assert steps == stood_at - 1 + round(10.0 / STEP_LENGTH)  # 10 s of standing, counted from the first
+    for c in COMPONENTS:  # a third of the failure in each critic's reward, as a crash (sim.rewards)
+        assert info["rewards"][c] == pytest.approx(-TERMINAL_PENALTY / 3, abs=0.05)
+
+
+def test_evaluation_and_a_zero_limit_run_to_the_time_limit(sumo_env: HcrmpDrivingEnv) -> None:
+    limit = round(SPECS["overtaking"].time_limit / STEP_LENGTH)
+    env = HintEnv(sumo_env, EnvSpec("ppo", "overtaking", "low", 0, stuck_limit=10.0))
+    env.reset(options={"episode_seed": 2**31 + 1})  # an evaluation episode
+    steps, _, info = brake_until_done(env)
+    assert (steps, info["outcome"]) == (limit, "timeout")
+
+    env = HintEnv(sumo_env, EnvSpec("ppo", "overtaking", "low", 0, stuck_limit=0.0))
+    env.reset(seed=1)
+    steps, _, info = brake_until_done(env)
+    assert (steps, info["outcome"]) == (limit, "timeout")
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan"), "10"])
+def test_a_negative_limit_is_refused(value: object) -> None:
+    with pytest.raises(ConfigError, match="train.stuck_limit"):
+        TrainConfig(method="ppo", stuck_limit=value)  # type: ignore[arg-type]
+

@@ -118,7 +118,8 @@ def train_spec(home: str | Path, config: TrainConfig, hints: str | None) -> tupl
     ppo = resolve_ppo(config, method)
     identity = {"method": method.name, "scenario": config.scenario, "density": config.density,
                 "steps": config.steps, "seed": config.seed, "hint_period": config.hint_period,
-                "max_agents": config.max_agents, "iterations": config.iterations, "ppo": to_dict(ppo),
+                "max_agents": config.max_agents, "iterations": config.iterations, "demo_starts": config.demo_starts,
+                "demo_horizon": config.demo_horizon, "stuck_limit": config.stuck_limit, "ppo": to_dict(ppo),
                 "semantic_embedder": config.semantic_embedder if method.reward == "semantic" else None,
                 "scm": resolve_scm(config) if method.needs_hints else None}
     spec = ArtifactSpec(kind="checkpoint", format_version=CHECKPOINT_FORMAT, impl_version=CHECKPOINT_IMPL,

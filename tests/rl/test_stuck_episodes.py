@@ -71,3 +71,14 @@ def test_a_negative_limit_is_refused(value: object) -> None:
     with pytest.raises(ConfigError, match="train.stuck_limit"):
         TrainConfig(method="ppo", stuck_limit=value)  # type: ignore[arg-type]
 
+
+@pytest.mark.parametrize(("field", "value"), [("stuck_limit", 5.0), ("stuck_limit", 0.0), ("demo_starts", 0.0),
+                                              ("demo_horizon", 0.25)])
+def test_the_episode_fields_enter_the_checkpoint_id(tmp_path: Path, field: str, value: float) -> None:
+    """A run with other standing or prefix settings trains other weights, so it must not find this one's."""
+    from hcrmp_data.rl.train_stage import train_spec
+
+    base = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=1024)
+    other = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=1024, **{field: value})
+    assert train_spec(tmp_path, base, None)[0].id != train_spec(tmp_path, other, None)[0].id
+    assert train_spec(tmp_path, base, None)[0].config[field] == getattr(base, field)

@@ -44,7 +44,7 @@ class TrainConfig:
     max_agents: int = 10  # observation slots of the env
     demo_starts: float = 0.5  # share of training episodes that start where a scripted prefix left off (docs/rl.md)
     demo_horizon: float = 0.5  # the longest scripted prefix, as a share of the scenario's time limit
-    stuck_limit: float = 10.0  # s: a training episode whose ego stands this long ends as a failure (rl.envs); 0: never
+    stuck_limit: float = 0.0  # s: a training episode whose ego stands this long ends as a failure (rl.envs); 0: never
     iterations: int = 0  # llm-reward reflection rounds: K revised hints versions, K + 1 trainings (docs/rl.md)
     semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)

@@ -13,12 +13,13 @@
   episode starts where it stopped: DeepMimic's reference-state initialisation, with the scripted
   driver as the reference. The learner then sees the states of an overtake or a merge that its own
   exploration would rarely reach. Evaluation episodes never have a prefix.
-* **Standing episodes end.** A training episode in which the ego has stood (speed below
-  ``STUCK_SPEED``) for ``stuck_limit`` seconds in a row ends there (``terminated``, outcome ``stuck``)
-  with the failure's penalty, as a crash: Roach's and CaRL's "blocked" episodes in CARLA. Without it a
-  learner that still fails at a merge or a crossing finds that stopping short of it and waiting for
-  the time limit costs least, and stops learning (docs/rl.md, "Version 7"). Evaluation episodes run to
-  the time limit, where standing counts as a timeout, as the paper's metrics count it.
+* **Standing episodes end (opt-in).** With ``stuck_limit > 0`` (``train.stuck_limit``; 0 by default) a
+  training episode in which the ego has stood (speed below ``STUCK_SPEED``) for that many seconds in a
+  row ends there (``terminated``, outcome ``stuck``) with the failure's penalty, as a crash: Roach's and
+  CaRL's "blocked" episodes in CARLA. It is aimed at learners that stop short of a merge or a crossing
+  and wait for the time limit; measured over the 12 cells it helped hcrmp merge and cost other cells as
+  much, so it is off by default (docs/rl.md, "Tried: ending standing episodes"). Evaluation episodes
+  always run to the time limit, where standing counts as a timeout, as the paper's metrics count it.
 * **Hints.** At every hint period (step 0, 10, 20, ... = each simulated second) it turns the raw
   observation into a condition (``hints.conditions.condition_from_obs``) and asks its Semantic Cache;
   the hint is held until the next period. The policy's observation is

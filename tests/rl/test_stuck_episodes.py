@@ -72,7 +72,7 @@ def test_a_negative_limit_is_refused(value: object) -> None:
         TrainConfig(method="ppo", stuck_limit=value)  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize(("field", "value"), [("stuck_limit", 5.0), ("stuck_limit", 0.0), ("demo_starts", 0.0),
+@pytest.mark.parametrize(("field", "value"), [("stuck_limit", 5.0), ("stuck_limit", 10.0), ("demo_starts", 0.0),
                                               ("demo_horizon", 0.25)])
 def test_the_episode_fields_enter_the_checkpoint_id(tmp_path: Path, field: str, value: float) -> None:
     """A run with other standing or prefix settings trains other weights, so it must not find this one's."""

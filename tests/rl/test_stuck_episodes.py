@@ -1,4 +1,4 @@
-"""Standing training episodes end as failures; evaluation episodes run to the time limit.
+"""With ``stuck_limit`` set, standing training episodes end as failures; evaluation runs to the time limit.
 
 On real SUMO (one env in this process), with the brake held from the start: the car stops, and a
 training episode ends ``stuck_limit`` seconds later with the crash's penalty on every component.

@@ -43,6 +43,7 @@ trajectory depends only on its seed and the policy, so results do not depend on 
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
@@ -154,6 +155,13 @@ class HintEnv(gym.Wrapper):
         self._weights = EQUAL.copy()
         self._training = False  # the current episode is a training one (not evaluation's fixed seed)
         self._stood = 0  # steps in a row the ego has stood
+        self._stuck_steps = 0  # steps of standing that end a training episode (0: never; module doc)
+        if spec.stuck_limit > 0:
+            from hcrmp_data.sim.rewards import failure_shares
+            from hcrmp_data.sim.sumo import STEP_LENGTH
+
+            self._stuck_steps = max(1, math.ceil((spec.stuck_limit - 1e-9) / STEP_LENGTH))
+            self._stuck_penalty = failure_shares()
 
     # ---- episodes --------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: ANN201
@@ -215,14 +223,11 @@ class HintEnv(gym.Wrapper):
         The failure's penalty is the crash's, shared by the components as the task is (``sim.rewards``),
         so every method, one critic or three, sees it as it sees a crash.
         """
-        from hcrmp_data.sim.rewards import TERMINAL_PENALTY
-        from hcrmp_data.sim.sumo import STEP_LENGTH
-
         env = self.env.unwrapped
         self._stood = self._stood + 1 if env.ego.speed < STUCK_SPEED else 0
-        if self._stood * STEP_LENGTH < self.spec_.stuck_limit - 1e-9:
+        if self._stood < self._stuck_steps:
             return False, reward
-        penalty = {c: -TERMINAL_PENALTY / len(COMPONENTS) for c in COMPONENTS}
+        penalty = self._stuck_penalty
         info["rewards"] = {c: info["rewards"][c] + penalty[c] for c in COMPONENTS}
         info["outcome"] = "stuck"
         return True, reward + env.weights.combine(penalty)
@@ -242,7 +247,7 @@ class HintEnv(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._t += 1
         self._local_steps += 1
-        if self._training and self.spec_.stuck_limit > 0 and not (terminated or truncated):
+        if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))

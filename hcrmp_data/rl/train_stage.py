@@ -116,10 +116,8 @@ def train_spec(home: str | Path, config: TrainConfig, hints: str | None) -> tupl
         kb_ids = tuple(i for i in hints_artifact.inputs if i.startswith("kb-"))
         inputs = (hints_artifact.id, *kb_ids)
     ppo = resolve_ppo(config, method)
-    identity = {"method": method.name, "scenario": config.scenario, "density": config.density,
-                "steps": config.steps, "seed": config.seed, "hint_period": config.hint_period,
-                "max_agents": config.max_agents, "iterations": config.iterations, "demo_starts": config.demo_starts,
-                "demo_horizon": config.demo_horizon, "stuck_limit": config.stuck_limit, "ppo": to_dict(ppo),
+    # every TrainConfig field, so a new one cannot be left out; ppo and scm resolved, unused fields None
+    identity = {**dataclasses.asdict(config), "method": method.name, "ppo": to_dict(ppo),
                 "semantic_embedder": config.semantic_embedder if method.reward == "semantic" else None,
                 "scm": resolve_scm(config) if method.needs_hints else None}
     spec = ArtifactSpec(kind="checkpoint", format_version=CHECKPOINT_FORMAT, impl_version=CHECKPOINT_IMPL,

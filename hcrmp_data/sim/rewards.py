@@ -88,6 +88,11 @@ class RewardWeights:
 DEFAULT_WEIGHTS = RewardWeights(safety=1.0, efficiency=1.0, comfort=1.0)
 
 
+def failure_shares() -> dict[str, float]:
+    """The failure's penalty as each component carries it: a third of the task's -10 (module docstring)."""
+    return {c: -TERMINAL_PENALTY / len(COMPONENTS) for c in COMPONENTS}
+
+
 def components(*, collided: bool, off_road: bool, success: bool, risk: float, progress: float,
                speed_limit: float, dt: float, accel: float, jerk: float, lat_accel: float) -> dict[str, float]:
     """The three reward components of one step (see module docstring for the definitions)."""

@@ -70,12 +70,15 @@ def resolve_config(
     return from_dict(cls, data, where=" + ".join(sources) or "config")
 
 
-def config_options(cls: type[Any], *, section: str | None = None) -> Callable[[F], F]:
+def config_options(cls: type[Any], *, section: str | None = None,
+                   flags: Mapping[str, str] | None = None) -> Callable[[F], F]:
     """Decorator giving a command ``--config FILE``, repeatable ``--set KEY=VALUE`` and ``--print-config``.
 
     The command receives ``config`` (an instance of ``cls``) instead of the three options.
-    ``--print-config`` prints the resolved config as TOML (JSON when the command's ``--json`` is on)
-    and exits without running the command.
+    ``flags`` maps the command's own options to config keys (``{"envs": "ppo.n_envs"}``): a given flag
+    (not None) overrides the file and ``--set``, and the command no longer receives it, so the config
+    it runs is the one ``--print-config`` prints (TOML, or JSON when the command's ``--json`` is on)
+    before it exits without running the command.
 
     Example:
         @group.command("build-kb")
@@ -106,6 +109,8 @@ def config_options(cls: type[Any], *, section: str | None = None) -> Callable[[F
             *args: Any, config_file: str | None, overrides: tuple[str, ...], print_config: bool, **kwargs: Any
         ) -> Any:
             config = resolve_config(cls, config_file, overrides, section=section)
+            given = {key: kwargs.pop(name) for name, key in (flags or {}).items()}
+            config = apply_flags(config, {key: value for key, value in given.items() if value is not None})
             if print_config:
                 data = dataclasses.asdict(config)
                 if kwargs.get("as_json"):
@@ -118,6 +123,20 @@ def config_options(cls: type[Any], *, section: str | None = None) -> Callable[[F
         return wrapper  # type: ignore[return-value]
 
     return decorator
+
+
+def apply_flags(config: T, values: Mapping[str, Any]) -> T:
+    """``config`` with dotted keys set (``{"ppo.n_envs": 8}``), validated like ``--set``."""
+    if not values:
+        return config
+    data = dataclasses.asdict(config)  # type: ignore[call-overload]
+    for key, value in values.items():
+        node = data
+        *parents, last = key.split(".")
+        for part in parents:
+            node = node[part]
+        node[last] = value
+    return from_dict(type(config), data, where="command options")
 
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")

@@ -18,7 +18,8 @@ from hcrmp_data.hints.config import HintsConfig
 @click.option("--samples", type=click.IntRange(min=1), default=None, help="K responses per condition (default 4).")
 @click.option("--temperature", type=click.FloatRange(0.0, 2.0), default=None, help="Sampling temperature (0.7).")
 @click.option("--seed", type=int, default=None, help="Run seed of the per-sample seeds (0).")
-@click.option("--no-retrieval", is_flag=True, help="Prompts without KB passages, no anchoring (hcrmp-no-csa).")
+@click.option("--no-retrieval", "retrieval", flag_value=False, default=None,
+              help="Prompts without KB passages, no anchoring (hcrmp-no-csa).")
 @click.option("--top-up", "top_up", multiple=True, metavar="MISSES_ID",
               help="Add hints for the conditions a run recorded as misses (a new version); repeat to pool "
                    "several runs' misses.")
@@ -27,14 +28,16 @@ from hcrmp_data.hints.config import HintsConfig
 @click.option("--base-url", default=None, help="openai: server root up to /v1, e.g. http://127.0.0.1:8000/v1.")
 @click.option("--model", default=None, help="openai: model name. The key comes from $OPENAI_API_KEY only.")
 @click.option("--concurrency", type=click.IntRange(min=1), default=None, help="openai: requests in flight (8).")
-@config_options(HintsConfig, section="hints")
+@config_options(HintsConfig, section="hints", flags={
+    "backend": "backend", "samples": "samples", "temperature": "temperature", "seed": "seed",
+    "retrieval": "retrieval", "base_url": "openai.base_url", "model": "openai.model",
+    "concurrency": "openai.concurrency"})
 @json_option
 @click.argument("more_conditions", nargs=-1, metavar="[ROLLOUT_ID]...")
 @click.pass_obj
-def gen_hints_cmd(ctx: Context, config: HintsConfig, conditions: tuple[str, ...], kb: str | None, backend: str | None,
-                  samples: int | None, temperature: float | None, seed: int | None, no_retrieval: bool,
-                  top_up: tuple[str, ...], base_hints: str | None, base_url: str | None, model: str | None,
-                  concurrency: int | None, more_conditions: tuple[str, ...], as_json: bool) -> None:
+def gen_hints_cmd(ctx: Context, config: HintsConfig, conditions: tuple[str, ...], kb: str | None,
+                  top_up: tuple[str, ...], base_hints: str | None, more_conditions: tuple[str, ...],
+                  as_json: bool) -> None:
     """Generate K hints per distinct condition of some rollouts and write a hints artifact.
 
     \b
@@ -42,23 +45,10 @@ def gen_hints_cmd(ctx: Context, config: HintsConfig, conditions: tuple[str, ...]
     --json prints {"artifact", "path", "created", "summary"}; the summary counts every parse status
     and hallucination kind, and gives latency quantiles and the late share at the 1 s window.
     """
-    import dataclasses
-
     from tqdm import tqdm
 
-    from hcrmp_data.config import from_dict
     from hcrmp_data.hints.gen import gen_hints
 
-    data = dataclasses.asdict(config)
-    for key, value in (("backend", backend), ("samples", samples), ("temperature", temperature), ("seed", seed)):
-        if value is not None:
-            data[key] = value
-    if no_retrieval:
-        data["retrieval"] = False
-    openai = {k: v for k, v in (("base_url", base_url), ("model", model), ("concurrency", concurrency))
-              if v is not None}
-    data["openai"].update(openai)
-    config = from_dict(HintsConfig, data, where="gen-hints options")
     with tqdm(desc="gen-hints", unit="hint", disable=None, leave=False) as bar:
         result = gen_hints(ctx.home, config, conditions=(*conditions, *more_conditions), kb=kb, top_up=top_up or None,
                            base_hints=base_hints, progress=bar.update)

@@ -6,7 +6,6 @@ commands so that ``hcrmp-data --help`` stays instant.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import click
@@ -33,11 +32,6 @@ def _embedder_flags(fn: Any) -> Any:
     return fn
 
 
-def _apply_flags(config: KbBuildConfig, **flags: Any) -> KbBuildConfig:
-    given = {k: v for k, v in flags.items() if v is not None}
-    return dataclasses.replace(config, **given) if given else config
-
-
 def register(group: click.Group) -> None:
     """Add this area's commands to the top-level group."""
     group.add_command(build_kb_command)
@@ -48,19 +42,11 @@ def register(group: click.Group) -> None:
 @click.option("--corpus", default=None, help="Corpus folder (with passages/*.jsonl) or one JSONL file [kb].")
 @click.option("--embedder", type=EMBEDDER_CHOICE, default=None, help="Embedder for the vectors [minilm].")
 @_embedder_flags
-@config_options(KbBuildConfig, section="kb")
+@config_options(KbBuildConfig, section="kb", flags={name: name for name in (
+    "corpus", "embedder", "hash_dim", "openai_base_url", "openai_model")})
 @json_option
 @click.pass_obj
-def build_kb_command(
-    obj: Context,
-    config: KbBuildConfig,
-    corpus: str | None,
-    embedder: str | None,
-    hash_dim: int | None,
-    openai_base_url: str | None,
-    openai_model: str | None,
-    as_json: bool,
-) -> None:
+def build_kb_command(obj: Context, config: KbBuildConfig, as_json: bool) -> None:
     """Embed the regulatory corpus and write a KB artifact (FAISS index + passages + manifest).
 
     \b
@@ -69,14 +55,6 @@ def build_kb_command(
     """
     from hcrmp_data.kb.build import build_kb
 
-    config = _apply_flags(
-        config,
-        corpus=corpus,
-        embedder=embedder,
-        hash_dim=hash_dim,
-        openai_base_url=openai_base_url,
-        openai_model=openai_model,
-    )
     result = build_kb(obj.home, config)
     if as_json:
         emit_json({"artifact": result.artifact.id, "path": str(result.artifact.path)})

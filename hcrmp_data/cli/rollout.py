@@ -17,25 +17,19 @@ from hcrmp_data.rollout.config import RolloutConfig
 @click.option("--policy", default=None, metavar="scripted|random|CHECKPOINT",
               help="scripted (IDM + lane changes), random, or a checkpoint directory / artifact id.")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (one SUMO each).")
-@config_options(RolloutConfig, section="rollout")
+@config_options(RolloutConfig, section="rollout", flags={name: name for name in (
+    "scenario", "density", "episodes", "seed", "policy", "workers")})
 @json_option
 @click.pass_obj
-def rollout_cmd(ctx: Context, config: RolloutConfig, scenario: str | None, density: str | None,
-                episodes: int | None, seed: int | None, policy: str | None, workers: int | None,
-                as_json: bool) -> None:
+def rollout_cmd(ctx: Context, config: RolloutConfig, as_json: bool) -> None:
     """Roll a policy out and write a rollout artifact (episodes, steps, agents, conditions).
 
     \b
     Example: hcrmp-data rollout --scenario merging --density high --episodes 20 --seed 1 --json
     --json prints {"artifact", "path", "created", "summary"}.
     """
-    import dataclasses
-
     from hcrmp_data.rollout.build import build_rollout
 
-    values = {"scenario": scenario, "density": density, "episodes": episodes, "seed": seed, "policy": policy,
-              "workers": workers}
-    config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})
     result = build_rollout(ctx.home, config)
     emit_artifact(result.artifact, result.created, as_json, summary=result.summary)
 

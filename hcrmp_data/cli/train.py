@@ -35,12 +35,12 @@ def _artifact_document(result: Any, **extra: Any) -> dict[str, Any]:
               help="Env processes simulating at once (default: all envs); the result never depends on it.")
 @click.option("--iterations", type=click.IntRange(min=0), default=None,
               help="llm-reward reflection rounds: outcomes fed back into revised hints versions (0).")
-@config_options(TrainConfig, section="train")
+@config_options(TrainConfig, section="train", flags={
+    "method": "method", "scenario": "scenario", "density": "density", "steps": "steps", "seed": "seed",
+    "iterations": "iterations", "envs": "ppo.n_envs"})
 @json_option
 @click.pass_obj
-def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: str | None, density: str | None,
-              hints: str | None, steps: int | None, seed: int | None, envs: int | None, workers: int | None,
-              iterations: int | None, as_json: bool) -> None:
+def train_cmd(ctx: Context, config: TrainConfig, hints: str | None, workers: int | None, as_json: bool) -> None:
     """Train one method and write a checkpoint artifact (weights, curves, SCM lookups and misses).
 
     \b
@@ -48,22 +48,11 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
              --steps 100000 --seed 0 --json
     --json prints {"artifact", "path", "sha256", "created", "summary"}; sha256 is the content hash.
     """
-    import dataclasses
-
     from tqdm import tqdm
 
-    from hcrmp_data.config import from_dict
     from hcrmp_data.rl.methods import get_method
     from hcrmp_data.rl.train_stage import train_checkpoint, train_spec
 
-    data = dataclasses.asdict(config)
-    for key, value in (("method", method), ("scenario", scenario), ("density", density), ("steps", steps),
-                       ("seed", seed), ("iterations", iterations)):
-        if value is not None:
-            data[key] = value
-    if envs is not None:
-        data["ppo"] = {**data["ppo"], "n_envs": envs}
-    config = from_dict(TrainConfig, data, where="train options")
     if hints is not None and not get_method(config.method).needs_hints:
         click.echo(f"note: --method {config.method} reads no hints; --hints {hints} is not used", err=True)
         hints = None
@@ -106,12 +95,12 @@ def train_cmd(ctx: Context, config: TrainConfig, method: str | None, scenario: s
 @click.option("--replay-hints", "replay_hints", multiple=True, metavar="TOPPED_UP_ID",
               help="A top-up (gen-hints --top-up) of a checkpoint's training hints: those checkpoints replay it "
                    "instead (repeatable: one per hints version).")
-@config_options(EvalConfig, section="eval")
+@config_options(EvalConfig, section="eval", flags={"episodes": "episodes", "scenario": "scenario",
+                                                  "density": "density"})
 @json_option
 @click.pass_obj
-def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], episodes: int | None,
-             scenario: str | None, density: str | None, workers: int, replay_hints: tuple[str, ...],
-             as_json: bool) -> None:
+def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], workers: int,
+             replay_hints: tuple[str, ...], as_json: bool) -> None:
     """Evaluate checkpoints on fixed seeds (disjoint from training, the same for every method).
 
     \b
@@ -119,13 +108,9 @@ def eval_cmd(ctx: Context, config: EvalConfig, checkpoints: tuple[str, ...], epi
     Writes an eval artifact (episodes, steps, lookups, misses, metrics + metrics.md/.csv/.json);
     --json prints {"artifact", "path", "sha256", "created", "metrics": [rows]}; text prints the table.
     """
-    import dataclasses
-
     from hcrmp_data.rl.eval_stage import evaluate_checkpoints
     from hcrmp_data.rl.outputs import metrics_markdown
 
-    values = {"episodes": episodes, "scenario": scenario, "density": density}
-    config = dataclasses.replace(config, **{k: v for k, v in values.items() if v is not None})
     result = evaluate_checkpoints(ctx.home, list(checkpoints), config, workers=workers, replay_hints=replay_hints)
     rows = result.summary.get("metrics", [])
     if as_json:

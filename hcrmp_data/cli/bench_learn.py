@@ -63,6 +63,9 @@ class _Bars:
               help="Scripted rollout episodes per cell: the conditions the surrogate hints answer.")
 @click.option("--hint-samples", type=click.IntRange(min=1), default=4, show_default=True,
               help="Surrogate hint samples per condition.")
+@click.option("--hint-rounds", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Training rounds of a hint method (hcrmp): each round trains from scratch on the last "
+                   "round's hints topped up with that round's training misses; the last is evaluated.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override the shared train config, e.g. --set ppo.n_envs=2 --set scm.preseed=false "
                    "(repeatable; method, scenario, density, steps and seed are set per run).")
@@ -71,8 +74,8 @@ class _Bars:
 @click.pass_obj
 def bench_learn_cmd(ctx: Context, methods: tuple[str, ...], cells: tuple[str, ...], steps: int,
                     seeds: tuple[str, ...], episodes: int, jobs: int, out_dir: str | None, kb_embedder: str,
-                    rollout_episodes: int, hint_samples: int, overrides: tuple[str, ...], fail_on_floors: bool,
-                    as_json: bool) -> None:
+                    rollout_episodes: int, hint_samples: int, hint_rounds: int, overrides: tuple[str, ...],
+                    fail_on_floors: bool, as_json: bool) -> None:
     """Train methods per cell and seed, evaluate them beside scripted, zero and brake policies.
 
     \b
@@ -90,7 +93,8 @@ def bench_learn_cmd(ctx: Context, methods: tuple[str, ...], cells: tuple[str, ..
     config = bench.LearnBenchConfig(
         methods=bench.parse_names(methods, "--methods"), cells=bench.parse_cells(cells), steps=steps,
         seeds=bench.parse_seeds(seeds), episodes=episodes, jobs=jobs, train=bench.train_base(overrides),
-        kb_embedder=kb_embedder, rollout_episodes=rollout_episodes, hint_samples=hint_samples)
+        kb_embedder=kb_embedder, rollout_episodes=rollout_episodes, hint_samples=hint_samples,
+        hint_rounds=hint_rounds)
     bench.check_ppo(config)  # a bad --set ppo.KEY fails here, before anything is built
     out = Path(out_dir) if out_dir else ctx.home.joinpath(*bench.BENCH_DIR)
     click.echo(f"bench learn: {len(config.methods)} methods x {len(config.cells)} cells x {len(config.seeds)} seeds "

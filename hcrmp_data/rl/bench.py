@@ -9,6 +9,11 @@ the stages' library functions, so each piece is a store artifact found again on 
     build-kb (once)  ->  per cell: rollout (scripted)  ->  gen-hints (surrogate)   [hint methods only]
     train (one checkpoint per method, cell, seed)  ->  eval (one artifact per cell, every checkpoint)
 
+With ``--hint-rounds N`` a hint method trains N times per (cell, seed), each round from scratch:
+round r + 1 replays round r's hints topped up with round r's training misses (``gen-hints --top-up``),
+so the hints answer the conditions a learning policy meets, not only the scripted driver's, as the
+paper's LLM, asked live, would. Only the last round is evaluated; every round's cost is counted.
+
 A cell's hints come from that cell's own rollout (not from every selected cell's, as a pipeline
 profile pools them), so a checkpoint's id does not depend on which other cells a run selects, and
 ``--cells`` subsets resume each other's trainings. ``--jobs`` runs independent train and eval tasks
@@ -33,6 +38,7 @@ import numpy as np
 
 from hcrmp_data.config import apply_overrides, deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.hints.config import HintsConfig
 from hcrmp_data.names import DENSITIES, SCENARIOS
 from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import get_method
@@ -126,6 +132,7 @@ class LearnBenchConfig:
     rollout_episodes: int = 10  # scripted rollout episodes per cell (the hints' conditions)
     hint_samples: int = 4  # surrogate samples per condition
     eval_workers: int = 2  # worker processes of each cell's evaluation (never changes the result)
+    hint_rounds: int = 1  # training rounds of a hint method, each on the last one's hints + its misses (doc)
 
     def __post_init__(self) -> None:
         for name in self.methods:
@@ -134,7 +141,7 @@ class LearnBenchConfig:
             raise ConfigError("bench learn: give at least one method, cell and seed")
         for name, value in (("--steps", self.steps), ("--episodes", self.episodes), ("--jobs", self.jobs),
                             ("--rollout-episodes", self.rollout_episodes), ("--hint-samples", self.hint_samples),
-                            ("eval_workers", self.eval_workers)):
+                            ("eval_workers", self.eval_workers), ("--hint-rounds", self.hint_rounds)):
             if value < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {value}")
         if self.kb_embedder not in ("minilm", "hash"):
@@ -149,12 +156,20 @@ class LearnBenchConfig:
     def eval_config(self) -> EvalConfig:
         return EvalConfig(episodes=self.episodes)
 
+    def hints_config(self, retrieval: bool) -> HintsConfig:
+        """The surrogate hints of a cell and of their top-ups."""
+        return HintsConfig(samples=self.hint_samples, seed=HINTS_SEED, retrieval=retrieval)
+
+    def rounds(self, method: str) -> int:
+        return self.hint_rounds if get_method(method).needs_hints else 1
+
     def to_json(self) -> dict[str, Any]:
         base = {k: v for k, v in to_dict(self.train).items() if k not in RUN_KEYS}
         return {"methods": list(self.methods), "cells": [f"{s}/{d}" for s, d in self.cells], "steps": self.steps,
                 "seeds": list(self.seeds), "episodes": self.episodes, "jobs": self.jobs,
                 "kb_embedder": self.kb_embedder, "rollout_episodes": self.rollout_episodes,
-                "hint_samples": self.hint_samples, "eval_workers": self.eval_workers, "train": base,
+                "hint_samples": self.hint_samples, "eval_workers": self.eval_workers,
+                "hint_rounds": self.hint_rounds, "train": base,
                 "ppo": deep_merge(DEFAULT_PPO, self.train.ppo), "eval": dataclasses.asdict(self.eval_config())}
 
 
@@ -205,7 +220,6 @@ def prepare_inputs(home: str | Path, config: LearnBenchConfig, progress: LearnPr
     inputs = Inputs()
     if not wanted:
         return inputs
-    from hcrmp_data.hints.config import HintsConfig
     from hcrmp_data.hints.gen import gen_hints
     from hcrmp_data.kb.build import KbBuildConfig, build_kb
     from hcrmp_data.pipelines.config import project_root
@@ -224,8 +238,8 @@ def prepare_inputs(home: str | Path, config: LearnBenchConfig, progress: LearnPr
         inputs.rollouts[cell] = rollout.artifact.id
         progress.advance(1)
         for retrieval in wanted:
-            hints = gen_hints(home, HintsConfig(samples=config.hint_samples, seed=HINTS_SEED, retrieval=retrieval),
-                              conditions=[rollout.artifact.id], kb=inputs.kb if retrieval else None)
+            hints = gen_hints(home, config.hints_config(retrieval), conditions=[rollout.artifact.id],
+                              kb=inputs.kb if retrieval else None)
             inputs.hints[(cell, retrieval)] = hints.artifact.id
             progress.advance(1)
     return inputs
@@ -235,16 +249,61 @@ def prepare_inputs(home: str | Path, config: LearnBenchConfig, progress: LearnPr
 
 
 @dataclass(frozen=True)
+class TopUp:
+    """How a hint method's later rounds top up its hints: the cell's hints config and KB."""
+
+    config: HintsConfig
+    kb: str | None
+
+
+@dataclass(frozen=True)
 class Run:
-    """One training run: (method, cell, seed), its config, its hints and its env steps once rounded."""
+    """One (method, cell, seed): its config, its first round's hints, its rounds and env steps once rounded."""
 
     method: str
     cell: tuple[str, str]
     seed: int
     train: TrainConfig
     hints: str | None
-    total_steps: int
+    round_steps: int  # env steps of one round
+    rounds: int
+    top_up: TopUp | None
     n_envs: int
+
+    @property
+    def total_steps(self) -> int:
+        return self.round_steps * self.rounds
+
+
+@dataclass(frozen=True)
+class Trained:
+    """What a run's rounds left: every round's checkpoint and the hints it replayed, the last one evaluated."""
+
+    checkpoints: tuple[str, ...]
+    hints: tuple[str | None, ...]
+    created: bool  # whether the last round's checkpoint was built by this task
+
+
+def train_rounds_task(home: str, run: Run, progress: StepFeed | None) -> Trained:
+    """A run's training rounds (an engine task): round r + 1 on round r's hints topped up with its misses."""
+    from hcrmp_data.hints.gen import gen_hints
+    from hcrmp_data.rl.train_stage import train_checkpoint
+
+    checkpoints: list[str] = []
+    hints: list[str | None] = []
+    created = False
+    for r in range(run.rounds):
+        replay = run.hints
+        if r:
+            assert run.top_up is not None
+            replay = gen_hints(home, run.top_up.config, kb=run.top_up.kb, top_up=[checkpoints[-1]],
+                               base_hints=hints[-1]).artifact.id
+        feed = progress.shifted(r * run.round_steps) if progress is not None else None
+        result = train_checkpoint(home, run.train, replay, progress=feed)
+        checkpoints.append(result.artifact.id)
+        hints.append(replay)
+        created = result.created
+    return Trained(tuple(checkpoints), tuple(hints), created)
 
 
 def check_ppo(config: LearnBenchConfig) -> None:
@@ -267,7 +326,10 @@ def plan_runs(config: LearnBenchConfig, inputs: Inputs) -> list[Run]:
                 train = config.run_config(name, cell, seed)
                 ppo = resolve_ppo(train, method)
                 hints = inputs.hints[(cell, _retrieval(method))] if method.needs_hints else None
-                runs.append(Run(name, cell, seed, train, hints, ppo.n_updates * ppo.batch_size, ppo.n_envs))
+                top_up = TopUp(config.hints_config(_retrieval(method)), inputs.kb if _retrieval(method) else None) \
+                    if method.needs_hints else None
+                runs.append(Run(name, cell, seed, train, hints, ppo.n_updates * ppo.batch_size, config.rounds(name),
+                                top_up, ppo.n_envs))
     return runs
 
 
@@ -275,15 +337,20 @@ class StepFeed:
     """``train_checkpoint``'s per-update callback as ``(run index, env steps so far)`` on a queue.
 
     Picklable (a Manager queue proxy crosses into pool workers), so a concurrent engine's trainings
-    still move the progress bar; inline, ``sink`` is any object with ``put``.
+    still move the progress bar; inline, ``sink`` is any object with ``put``. ``offset``: the env
+    steps of the run's earlier rounds.
     """
 
-    def __init__(self, sink: Any, index: int) -> None:
+    def __init__(self, sink: Any, index: int, offset: int = 0) -> None:
         self.sink = sink
         self.index = index
+        self.offset = offset
+
+    def shifted(self, offset: int) -> StepFeed:
+        return StepFeed(self.sink, self.index, offset)
 
     def __call__(self, row: Any, shares: dict[str, float]) -> None:
-        self.sink.put((self.index, int(row.env_steps)))
+        self.sink.put((self.index, self.offset + int(row.env_steps)))
 
 
 class _DirectSink:
@@ -295,10 +362,10 @@ class _DirectSink:
 
 
 def train_and_evaluate(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run],
-                       progress: LearnProgress) -> tuple[list[str], dict[tuple[str, str], str]]:
-    """Checkpoint id per run (in ``runs`` order) and eval id per cell; a cell's eval starts once its runs end."""
+                       progress: LearnProgress) -> tuple[list[Trained], dict[tuple[str, str], str]]:
+    """Each run's rounds (in ``runs`` order) and eval id per cell; a cell's eval starts once its runs end."""
     from hcrmp_data.pipelines.engines import EngineOptions
-    from hcrmp_data.pipelines.runner import eval_task, train_task
+    from hcrmp_data.pipelines.runner import eval_task
 
     engine = EngineOptions("local", config.jobs).make()
     done_steps = [0] * len(runs)
@@ -327,33 +394,34 @@ def train_and_evaluate(home: str | Path, config: LearnBenchConfig, runs: Sequenc
                 return
 
     progress.phase("train + eval", sum(r.total_steps for r in runs), "step")
-    ckpts: list[str | None] = [None] * len(runs)
+    trained: list[Trained | None] = [None] * len(runs)
     evals: dict[tuple[str, str], str] = {}
     left = {cell: sum(r.cell == cell for r in runs) for cell in config.cells}
     pending: dict[Future[Any], tuple[str, Any]] = {}
     try:
         for i, run in enumerate(runs):
-            future = engine.submit(train_task, str(home), run.train, run.hints, None, StepFeed(sink, i),
-                                   cpus=run.n_envs)
+            future = engine.submit(train_rounds_task, str(home), run, StepFeed(sink, i), cpus=run.n_envs)
             pending[future] = ("train", i)
         while pending:
             finished, _ = wait(list(pending), timeout=0.5, return_when=FIRST_COMPLETED)
             drain()
             for future in [f for f in pending if f in finished]:  # submission order: notes read in plan order
                 kind, item = pending.pop(future)
-                artifact_id, created = future.result()
                 if kind == "eval":
+                    artifact_id, created = future.result()
                     evals[item] = artifact_id
                     progress.note(f"eval {item[0]}/{item[1]}: {'built' if created else 'found'} {artifact_id}")
                     continue
                 run = runs[item]
-                ckpts[item] = artifact_id
+                done = trained[item] = future.result()
                 advance(item, run.total_steps)
-                progress.note(f"train {run.method} {run.cell[0]}/{run.cell[1]} seed {run.seed}: "
-                              f"{'built' if created else 'found'} {artifact_id}")
+                rounds = f" ({run.rounds} rounds)" if run.rounds > 1 else ""
+                progress.note(f"train {run.method} {run.cell[0]}/{run.cell[1]} seed {run.seed}{rounds}: "
+                              f"{'built' if done.created else 'found'} {done.checkpoints[-1]}")
                 left[run.cell] -= 1
                 if not left[run.cell]:
-                    refs = sorted(str(c) for r, c in zip(runs, ckpts, strict=True) if r.cell == run.cell)
+                    refs = sorted(t.checkpoints[-1] for r, t in zip(runs, trained, strict=True)
+                                  if r.cell == run.cell and t is not None)
                     eval_future = engine.submit(eval_task, str(home), refs, config.eval_config(),
                                                 config.eval_workers, [], cpus=config.eval_workers)
                     pending[eval_future] = ("eval", run.cell)
@@ -361,12 +429,15 @@ def train_and_evaluate(home: str | Path, config: LearnBenchConfig, runs: Sequenc
         engine.close()
         if manager is not None:
             manager.shutdown()
-    return [str(c) for c in ckpts], evals
+    return [t for t in trained if t is not None], evals
 
 
-def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run], ckpts: Sequence[str],
+def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run], trained: Sequence[Trained],
                  evals: dict[tuple[str, str], str]) -> list[dict[str, Any]]:
-    """One row per (cell, method): the eval's metrics (SR, CR in %), per-seed SR, training cost."""
+    """One row per (cell, method): the eval's metrics (SR, CR in %), per-seed SR, training cost.
+
+    ``env_steps`` are the evaluated (last-round) policies'; ``wall_s`` and ``env_steps_all_rounds``
+    count every round."""
     from hcrmp_data.store import Store
 
     store = Store(home)
@@ -376,8 +447,9 @@ def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run]
         metrics = {r["method"]: r for r in ev.summary.get("metrics", [])}
         episodes = ev.table("episodes", columns=["method", "train_seed", "SR"]).to_pylist()
         for name in config.methods:
-            mine = [(r, c) for r, c in zip(runs, ckpts, strict=True) if r.cell == cell and r.method == name]
-            summaries = [store.open(c).summary for _, c in mine]
+            mine = [t for r, t in zip(runs, trained, strict=True) if r.cell == cell and r.method == name]
+            summaries = [store.open(t.checkpoints[-1]).summary for t in mine]
+            every = [store.open(c).summary for t in mine for c in t.checkpoints]
             m = metrics[name]
             by_seed = {}
             for seed in config.seeds:
@@ -390,8 +462,12 @@ def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run]
                 **{k: m[k] for k in METRIC_NAMES if k not in ("SR", "CR")},
                 "SR_by_seed": by_seed,
                 "env_steps": sum(int(s.get("env_steps") or 0) for s in summaries),
-                "wall_s": float(sum(float(s.get("wall_s") or 0.0) for s in summaries)),
-                "checkpoints": [c for _, c in mine], "eval": ev.id,
+                "wall_s": float(sum(float(s.get("wall_s") or 0.0) for s in every)),
+                "checkpoints": [t.checkpoints[-1] for t in mine], "eval": ev.id,
+                "hint_rounds": config.rounds(name),
+                "env_steps_all_rounds": sum(int(s.get("env_steps") or 0) for s in every),
+                "hints": [t.hints[-1] for t in mine],
+                "earlier_rounds": [list(t.checkpoints[:-1]) for t in mine],
             }
             rows.append(row)
     return rows
@@ -456,8 +532,8 @@ def run_learn_bench(home: str | Path, config: LearnBenchConfig,
     check_ppo(config)
     inputs = prepare_inputs(home, config, progress)
     runs = plan_runs(config, inputs)
-    ckpts, evals = train_and_evaluate(home, config, runs, progress)
-    learned = learned_rows(home, config, runs, ckpts, evals)
+    trained, evals = train_and_evaluate(home, config, runs, progress)
+    learned = learned_rows(home, config, runs, trained, evals)
     references = reference_rows(home, config, progress)
     rows = []
     for cell in config.cells:
@@ -465,8 +541,8 @@ def run_learn_bench(home: str | Path, config: LearnBenchConfig,
         rows += [r for r in references if (r["scenario"], r["density"]) == cell]
     store = Store(home)
     curves: dict[tuple[str, str], list[tuple[str, int, list[dict[str, Any]]]]] = {c: [] for c in config.cells}
-    for run, ckpt in zip(runs, ckpts, strict=True):
-        table = store.open(ckpt).table("curve")
+    for run, done in zip(runs, trained, strict=True):
+        table = store.open(done.checkpoints[-1]).table("curve")
         wanted = [c for c in ("update", "env_steps", "mean_return", "share_success", "share_collision")
                   if c in table.column_names]
         curves[run.cell].append((run.method, run.seed, table.select(wanted).to_pylist()))

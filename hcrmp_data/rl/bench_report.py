@@ -86,6 +86,10 @@ def markdown(document: dict[str, Any]) -> str:
     lines += ["", "Learned rows: env steps and wall s are the training's, summed over seeds (wall s as measured "
               "when the checkpoint was built). Reference rows (scripted, zero = [0, 0], brake = [-1, 0]) train "
               "nothing: env steps 0, wall s their evaluation's. SR + CR need not be 100 (timeouts, off-road).", ""]
+    if config.get("hint_rounds", 1) > 1:
+        lines[-1:-1] = [f"Hint methods trained {config['hint_rounds']} rounds per seed, each from scratch on the "
+                        "last round's hints topped up with its training misses; the last round is evaluated. Env "
+                        "steps are that round's, wall s every round's."]
     floors = document["floors"]
     if floors:
         lines += ["## Floors", "", "| floor | cell | method | value | threshold | result |",

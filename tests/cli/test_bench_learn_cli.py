@@ -89,6 +89,38 @@ def test_output_files(bench: dict[str, Any]) -> None:
     assert text.startswith("# Learning benchmark") and "| merging | low | brake |" in text and "## Floors" in text
 
 
+def test_hint_rounds_retrain_hcrmp_on_hints_topped_up_with_its_misses(bench: dict[str, Any]) -> None:
+    from hcrmp_data.store import Store
+
+    home = bench["home"]
+    result = CliRunner().invoke(cli, ["--home", str(home), "bench", "learn", *TINY, "--hint-rounds", "2",
+                                      "--out", str(home / "rounds"), "--json"])
+    assert result.exit_code == 0, (result.output, result.exception)
+    doc = json.loads(result.stdout)
+    assert doc["config"]["hint_rounds"] == 2
+    first = {r["method"]: r for r in bench["doc"]["rows"]}
+    rows = {r["method"]: r for r in doc["rows"]}
+    ppo, hcrmp = rows["ppo"], rows["hcrmp"]
+    assert ppo["hint_rounds"] == 1 and ppo["checkpoints"] == first["ppo"]["checkpoints"]  # ppo reads no hints
+    assert ppo["earlier_rounds"] == [[]] and ppo["env_steps_all_rounds"] == ppo["env_steps"] == 128
+    assert hcrmp["hint_rounds"] == 2 and hcrmp["env_steps"] == 128 and hcrmp["env_steps_all_rounds"] == 256
+    (round1,), = hcrmp["earlier_rounds"]
+    assert round1 == first["hcrmp"]["checkpoints"][0]  # round 1 is the one-round run, found again
+    store = Store(home)
+    base = doc["inputs"]["hints"]["merging/low"]
+    (topped,) = hcrmp["hints"]
+    hints = store.open(topped)
+    assert hints.inputs[:2] == (base, round1) and hints.summary["topped_up_from"] == base
+    missed = store.open(round1).table("misses", columns=["prompt_hash"]).column(0).to_pylist()
+    covered = set(hints.table("hints", columns=["prompt_hash"]).column(0).to_pylist())
+    assert missed and set(missed) <= covered  # round 2 has a hint for every condition round 1 missed
+    (final,) = hcrmp["checkpoints"]
+    assert final != round1 and topped in store.open(final).inputs
+    assert hcrmp["wall_s"] > store.open(final).summary["wall_s"]  # both rounds' cost
+    assert hcrmp["eval"] != first["hcrmp"]["eval"] and final in store.open(hcrmp["eval"]).inputs
+    assert "trained 2 rounds per seed" in (home / "rounds" / "learn.md").read_text()
+
+
 def test_bad_options_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for args, expected in ((["--set", "steps=5"], "--steps"), (["--cells", "merging"], "SCENARIO/DENSITY"),
                            (["--methods", "dqn"], "unknown method"), (["--set", "ppo.n_stepz=3"], "n_stepz")):

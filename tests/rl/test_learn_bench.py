@@ -84,6 +84,11 @@ def test_train_base_preseeds_the_cache_and_guards_per_run_keys() -> None:
     assert run.scm == {"preseed": True} and run.ppo == tiny.ppo
     with pytest.raises(ConfigError, match="unknown method"):
         LearnBenchConfig(methods=("dqn",))
+    with pytest.raises(ConfigError, match="--hint-rounds"):
+        LearnBenchConfig(hint_rounds=0)
+    rounds = LearnBenchConfig(hint_rounds=3)
+    assert (rounds.rounds("hcrmp"), rounds.rounds("hcrmp-no-asr"), rounds.rounds("ppo"), rounds.rounds("mc-ppo")) \
+        == (3, 3, 1, 1)
 
 
 def _row(method: str, cell: str, sr: float, cr: float = 0.0) -> dict:

@@ -50,7 +50,7 @@ def test_a_flag_beats_set_and_a_bad_flag_value_names_the_key(tmp_path: Path) -> 
     assert "method" in bad.output + str(bad.exception)
 
 
-def test_without_print_config_the_no_retrieval_default_stays_the_config_value(tmp_path: Path) -> None:
+def test_no_retrieval_left_out_keeps_the_config_files_value(tmp_path: Path) -> None:
     toml = tmp_path / "h.toml"
     toml.write_text("[hints]\nretrieval = false\n")
     out = CliRunner().invoke(cli, ["--home", str(tmp_path), "gen-hints", "--config", str(toml), "--print-config",

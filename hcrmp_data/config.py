@@ -124,14 +124,19 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str,
             value: Any = json.loads(raw)
         except json.JSONDecodeError:
             value = raw
-        node = result
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {item!r}: {part!r} is not a table")
-        node[parts[-1]] = value
+        set_dotted(result, key, value, where=f"--set {item!r}")
     return result
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any, where: str) -> None:
+    """Set ``data["a"]["b"] = value`` for ``key = "a.b"``, making missing tables; ``where`` names the source."""
+    node = data
+    *parents, last = key.split(".")
+    for part in parents:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{where}: {part!r} is not a table")
+    node[last] = value
 
 
 def unknown_and_missing(given: Iterable[str], allowed: Sequence[str],

@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 
 import click
 
-from hcrmp_data.config import apply_overrides, deep_merge, finite_json, from_dict, load_toml
+from hcrmp_data.config import apply_overrides, deep_merge, finite_json, from_dict, load_toml, set_dotted
 
 T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
@@ -131,11 +131,7 @@ def apply_flags(config: T, values: Mapping[str, Any]) -> T:
         return config
     data = dataclasses.asdict(config)  # type: ignore[call-overload]
     for key, value in values.items():
-        node = data
-        *parents, last = key.split(".")
-        for part in parents:
-            node = node[part]
-        node[last] = value
+        set_dotted(data, key, value, where="command options")
     return from_dict(type(config), data, where="command options")
 
 

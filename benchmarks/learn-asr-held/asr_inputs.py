@@ -23,8 +23,10 @@ from pathlib import Path
 import duckdb
 import numpy as np
 
-LABELS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")  # the scenario vector's order
-OBJECTS_AT = 14  # the raw observation's agent slots start here (ego 6, road 6, nav 2)
+from hcrmp_data.names import SCENARIOS  # a condition's scenario index, so the scenario vector's order
+from hcrmp_data.sim.observation import EGO_FIELDS, NAV_FIELDS, ROAD_FIELDS
+
+OBJECTS_AT = len(EGO_FIELDS) + len(ROAD_FIELDS) + len(NAV_FIELDS)  # the raw observation's agent slots start here
 
 
 def _used_hints(art: Path, ev: str, hints: str) -> str:
@@ -40,7 +42,7 @@ def sources(doc: dict, art: Path, method: str) -> None:
         if r["method"] != method:
             continue
         cell = f"{r['scenario']}/{r['density']}"
-        k = LABELS.index(r["scenario"]) + 1
+        k = SCENARIOS.index(r["scenario"]) + 1
         n, delivered, hallucinated, other, dist = duckdb.sql(
             f"select count(*), avg((outcome = 'delivered')::int), avg(hallucinated::int), "
             f"avg((scenario_vec[{k}] <> 1)::int), avg(distance) filter (where outcome <> 'delivered') "
@@ -60,9 +62,11 @@ def counterfactual(doc: dict, art: Path, method: str, cell: str, episodes: int) 
                                        ).fetchall():
         asr = np.array((sv or [0.0] * 4) + (ov or [0.0] * 9), np.float32)
         hints[(e, s)] = (asr, (np.array(w) / sum(w)).astype(np.float32))
-    steps = duckdb.sql(f"select episode, step, obs, ego_speed, action_throttle from "
-                       f"'{art}/eval/{row['eval']}/steps.parquet' order by episode, step").fetchall()
-    chosen = sorted({s[0] for s in steps})[:episodes]
+    by_episode: dict[int, list[tuple]] = {}
+    for e, *rest in duckdb.sql(f"select episode, step, obs, ego_speed, action_throttle from "
+                               f"'{art}/eval/{row['eval']}/steps.parquet' order by episode, step").fetchall():
+        by_episode.setdefault(e, []).append(rest)
+    chosen = sorted(by_episode)[:episodes]
     variants = {
         "as logged": lambda o, a, w: (o, a, w),
         "ASR zero": lambda o, a, w: (o, np.zeros_like(a), w),
@@ -74,7 +78,7 @@ def counterfactual(doc: dict, art: Path, method: str, cell: str, episodes: int) 
         for ep in chosen:
             policy.reset()
             held = hints[(ep, 0)]  # every episode looks a hint up at step 0, then at each hint period
-            for _, step, obs, speed, logged in (s for s in steps if s[0] == ep):
+            for step, obs, speed, logged in by_episode[ep]:
                 held = hints.get((ep, step), held)
                 asr, w = held
                 o, a, lam = alter(np.array(obs, np.float32), asr, w)

@@ -16,8 +16,7 @@ from pathlib import Path
 
 import duckdb
 
-SCENARIOS = ("overtaking", "merging", "trilemma", "occluded_pedestrian")
-ORDER = [(s, d) for s in SCENARIOS for d in ("low", "medium", "high")]
+from hcrmp_data.rl.bench import ALL_CELLS
 
 
 def _rows(doc: dict, method: str) -> dict[tuple[str, str], dict]:
@@ -47,7 +46,7 @@ def main() -> None:
     base, new = _rows(base_doc, args.method), _rows(new_doc, args.method)
     refs = {(r["scenario"], r["density"], r["method"]): r for r in new_doc["rows"] if r["kind"] == "reference"}
     out = []
-    for cell in ORDER:
+    for cell in ALL_CELLS:
         if cell not in base or cell not in new:
             continue
         trivial = max(refs[(*cell, "zero")]["SR"], refs[(*cell, "brake")]["SR"])

@@ -5,7 +5,8 @@
 Per cell: evaluation SR / CR of both runs (seed 0's checkpoint), the share of the training's Semantic
 Cache lookups answered by a hint of that very condition in time, the shares of training episodes that
 succeeded or timed out over the last 20 updates, and whether the method beats the better trivial
-policy by 20 points. Reads the checkpoints' `lookups` and `curve` tables from the home with DuckDB.
+policy by 20 points. Reads the checkpoints' `lookups` and `curve` tables from the home with DuckDB
+("-" for a checkpoint the home does not hold).
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ def _rows(doc: dict, method: str) -> dict[tuple[str, str], dict]:
     return {(r["scenario"], r["density"]): r for r in doc["rows"] if r["method"] == method}
 
 
-def _training(home: Path, checkpoint: str) -> dict[str, float]:
+def _training(home: Path, checkpoint: str) -> dict[str, float | None]:
     root = home / "artifacts" / "checkpoint" / checkpoint
+    if not root.is_dir():  # a run from another home: its evaluation is in learn.json, its training is not here
+        return {"delivered_pct": None, "train_success_pct": None, "train_timeout_pct": None}
     delivered = duckdb.sql(f"select avg((outcome = 'delivered')::int) from '{root}/lookups.parquet'").fetchall()[0][0]
     last = duckdb.sql(f"select max(update) from '{root}/curve.parquet'").fetchall()[0][0]
     # episode-weighted: an update in which no episode ended has NaN shares
@@ -32,6 +35,10 @@ def _training(home: Path, checkpoint: str) -> dict[str, float]:
                                   f"sum(share_timeout * episodes) / sum(episodes) from '{root}/curve.parquet' "
                                   f"where update > {last - 20} and episodes > 0").fetchall()[0]
     return {"delivered_pct": 100 * delivered, "train_success_pct": 100 * success, "train_timeout_pct": 100 * timeout}
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0f}%"
 
 
 def main() -> None:
@@ -62,7 +69,7 @@ def main() -> None:
     for r in out:
         b, n = r["base"], r["new"]
         beat = " -> ".join("yes" if x["SR"] >= r["trivial_SR"] + 20 else "no" for x in (b, n))
-        shares = " | ".join(f"{b[k]:.0f}% -> {n[k]:.0f}%"
+        shares = " | ".join(f"{_pct(b[k])} -> {_pct(n[k])}"
                             for k in ("delivered_pct", "train_success_pct", "train_timeout_pct"))
         lines.append(f"| {r['scenario']}/{r['density']} | {b['SR']:.0f} / {b['CR']:.0f} | "
                      f"{n['SR']:.0f} / {n['CR']:.0f} | {shares} | {beat} |")

@@ -24,17 +24,21 @@ def _rows(doc: dict, method: str) -> dict[tuple[str, str], dict]:
     return {(r["scenario"], r["density"]): r for r in doc["rows"] if r["method"] == method}
 
 
-def _training(home: Path, checkpoint: str) -> dict[str, float | None]:
+def training_shares(home: Path, checkpoint: str) -> dict[str, float | None]:
+    """Delivered share of the training's lookups and its success / timeout shares over the last 20 updates."""
     root = home / "artifacts" / "checkpoint" / checkpoint
     if not root.is_dir():  # a run from another home: its evaluation is in learn.json, its training is not here
         return {"delivered_pct": None, "train_success_pct": None, "train_timeout_pct": None}
-    delivered = duckdb.sql(f"select avg((outcome = 'delivered')::int) from '{root}/lookups.parquet'").fetchall()[0][0]
+    lookups = root / "lookups.parquet"  # absent for a method without hints (ppo)
+    delivered = (duckdb.sql(f"select avg((outcome = 'delivered')::int) from '{lookups}'").fetchall()[0][0]
+                 if lookups.is_file() else None)
     last = duckdb.sql(f"select max(update) from '{root}/curve.parquet'").fetchall()[0][0]
     # episode-weighted: an update in which no episode ended has NaN shares
     success, timeout = duckdb.sql(f"select sum(share_success * episodes) / sum(episodes), "
                                   f"sum(share_timeout * episodes) / sum(episodes) from '{root}/curve.parquet' "
                                   f"where update > {last - 20} and episodes > 0").fetchall()[0]
-    return {"delivered_pct": 100 * delivered, "train_success_pct": 100 * success, "train_timeout_pct": 100 * timeout}
+    return {"delivered_pct": None if delivered is None else 100 * delivered,
+            "train_success_pct": 100 * success, "train_timeout_pct": 100 * timeout}
 
 
 def _pct(value: float | None) -> str:
@@ -61,7 +65,7 @@ def main() -> None:
                "scripted": {k: refs[(*cell, "scripted")][k] for k in ("SR", "CR")}}
         for name, r in (("base", base[cell]), ("new", new[cell])):
             row[name] = {"SR": r["SR"], "CR": r["CR"], "checkpoint": r["checkpoints"][0], "eval": r["eval"],
-                         **_training(args.home, r["checkpoints"][0])}
+                         **training_shares(args.home, r["checkpoints"][0])}
         out.append(row)
     head = ("| cell | base SR / CR | new SR / CR | delivered | train success | train timeout | beats trivial +20 |\n"
             "|---|---|---|---|---|---|---|")

@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import duckdb
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "learn-asr-held"))
+from compare import training_shares  # noqa: E402  (the sibling probe's reader of a checkpoint's curve)
 
 
 def _eval(home: Path, eval_id: str, checkpoint: str) -> dict[str, float]:
@@ -25,13 +29,9 @@ def _eval(home: Path, eval_id: str, checkpoint: str) -> dict[str, float]:
     return {"SR": sr, "CR": cr, "timeout_pct": timeout, "distance_m": distance}
 
 
-def _training(home: Path, checkpoint: str) -> dict[str, float]:
-    curve = home / "artifacts" / "checkpoint" / checkpoint / "curve.parquet"
-    last = duckdb.sql(f"select max(update) from '{curve}'").fetchall()[0][0]
-    success, timeout = duckdb.sql(f"select 100 * sum(share_success * episodes) / sum(episodes), "
-                                  f"100 * sum(share_timeout * episodes) / sum(episodes) from '{curve}' "
-                                  f"where update > {last - 20} and episodes > 0").fetchall()[0]
-    return {"train_success_pct": success, "train_timeout_pct": timeout}
+def _train(home: Path, checkpoint: str) -> dict[str, float | None]:
+    shares = training_shares(home, checkpoint)
+    return {k: shares[k] for k in ("train_success_pct", "train_timeout_pct")}
 
 
 def main() -> None:
@@ -50,7 +50,7 @@ def main() -> None:
             for seed, checkpoint in zip(r["seeds"], r["checkpoints"], strict=True):
                 rows.append({"run": label, "method": r["method"], "cell": f"{r['scenario']}/{r['density']}",
                              "seed": seed, "checkpoint": checkpoint,
-                             **_eval(args.home, r["eval"], checkpoint), **_training(args.home, checkpoint)})
+                             **_eval(args.home, r["eval"], checkpoint), **_train(args.home, checkpoint)})
     lines = ["| run | method | cell | seed | SR | CR | timeouts | distance (m) | train success | train timeout |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     lines += [f"| {r['run']} | {r['method']} | {r['cell']} | {r['seed']} | {r['SR']:.0f} | {r['CR']:.0f} | "

@@ -5,16 +5,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.rollout.config import POLICIES, RolloutConfig
 from hcrmp_data.seeding import derive_seed
 from hcrmp_data.store.result import StageResult
 from hcrmp_data.workers import spawn_pool
-
-if TYPE_CHECKING:
-    pass
 
 ROLLOUT_KIND = "rollout"
 FORMAT_VERSION = 1  # tables episodes, steps, agents, conditions as in rollout/schemas.py
@@ -29,6 +26,8 @@ def episode_seed(seed: int, episode: int) -> int:
 
 def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str, Any], tuple[str, ...]]:
     """(policy kind, checkpoint path, identity for the config, input artifact ids)."""
+    import json
+
     from hcrmp_data.store import Store, file_hash
 
     if policy in POLICIES:
@@ -38,6 +37,10 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
         manifest = path / "manifest.json"
         if not manifest.is_file():
             raise ConfigError(f"--policy {policy}: {manifest} is missing; not a checkpoint directory")
+        config = json.loads(manifest.read_text()).get("config", {})
+        if _reads_hints(config):
+            raise ConfigError(f"--policy {policy}: a {config.get('method')} checkpoint reads hints; give its artifact "
+                              "id under the --home that holds its hints artifact, as `eval --checkpoint` does")
         identity = {"policy": "checkpoint", "checkpoint_manifest": file_hash(manifest)}
         return "checkpoint", str(path.resolve()), identity, ()
     store = Store(home)
@@ -48,7 +51,34 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
             f"--policy {policy!r}: not scripted, random, a checkpoint directory or an artifact id under "
             f"{store.root} ({exc})"
         ) from exc
-    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id,)
+    hints = tuple(i for i in artifact.inputs if i.startswith("hints-")) if _reads_hints(artifact.config) else ()
+    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id, *hints[:1])
+
+
+def _reads_hints(checkpoint_config: dict[str, Any]) -> bool:
+    from hcrmp_data.rl.methods import METHODS
+
+    method = METHODS.get(str(checkpoint_config.get("method")))
+    return method is not None and method.needs_hints
+
+
+def _hint_spec(config: RolloutConfig, home: Path, checkpoint: str) -> Any:
+    """The learner env of a hint-method checkpoint: its hints through a fresh Semantic Cache per episode.
+
+    As in its evaluation (``rl.eval_stage``): the checkpoint's hint period, memory-bank settings and
+    observation slots; the cache's late and missed answers are drawn from the rollout's seed.
+    """
+    from hcrmp_data.rl.envs import EnvSpec
+    from hcrmp_data.rl.eval_stage import open_checkpoint
+    from hcrmp_data.store import Store
+
+    ck = open_checkpoint(Store(home), checkpoint)
+    if not ck.method.needs_hints:
+        return None
+    cfg = ck.config
+    return EnvSpec(ck.method.name, config.scenario, config.density, config.seed, hint_period=int(cfg["hint_period"]),
+                   hints=ck.hints_path, home=str(home), cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
+                   max_agents=int(cfg["max_agents"]))
 
 
 def build_rollout(home: str | Path, config: RolloutConfig,
@@ -65,6 +95,7 @@ def build_rollout(home: str | Path, config: RolloutConfig,
     pin_env_threads(1)
     home = Path(home)
     kind, ckpt_path, policy_identity, inputs = _resolve_policy(config.policy, home)
+    hint_spec = _hint_spec(config, home, inputs[0]) if kind == "checkpoint" and len(inputs) > 1 else None
     identity = {k: v for k, v in asdict(config).items() if k not in ("workers", "policy")}
     identity.update(policy_identity, template_version=TEMPLATE_VERSION)
     spec = ArtifactSpec(kind=ROLLOUT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION,
@@ -77,7 +108,8 @@ def build_rollout(home: str | Path, config: RolloutConfig,
         n_workers = max(1, min(config.workers, len(episodes)))
         chunks = [tuple(episodes[i::n_workers]) for i in range(n_workers)]
         jobs = [RolloutJob(config.scenario, config.density, chunk, tuple(episode_seed(config.seed, e) for e in chunk),
-                           config.seed, kind, ckpt_path, config.hint_period, str(logs_dir(home)), TEMPLATE_VERSION)
+                           config.seed, kind, ckpt_path, config.hint_period, str(logs_dir(home)), TEMPLATE_VERSION,
+                           hint_spec)
                 for chunk in chunks]
         results = []
         with spawn_pool(n_workers) as pool:

@@ -31,6 +31,7 @@ class RolloutJob:
     hint_period: int  # control steps between conditions
     log_dir: str
     template_version: str
+    hint_spec: Any = None  # rl.envs.EnvSpec of a hint-method checkpoint (its hints through the Semantic Cache)
 
 
 class _CheckpointPolicy:
@@ -47,7 +48,7 @@ class _CheckpointPolicy:
         if self.model.obs_dim != obs_dim:
             raise ConfigError(
                 f"--policy {path}: the checkpoint was trained on {self.model.obs_dim}-entry observations, the "
-                f"env gives {obs_dim} (a hint-augmented policy): roll it out through its evaluation instead"
+                f"env gives {obs_dim}: retrain it with this hcrmp-data (hcrmp-data train)"
             )
         self.act = MeanPolicy(self.model)
 
@@ -83,6 +84,11 @@ def run_job(job: RolloutJob) -> dict[str, Any]:
     pin_env_threads(1)
     env = make_env(job.scenario, job.density, log_dir=job.log_dir)
     max_agents = env.unwrapped.max_agents
+    raw_dim = int(env.observation_space.shape[0])  # what the steps table and the conditions get
+    if job.hint_spec is not None:  # the policy reads hints: the observation gains its ASR and lambda entries
+        from hcrmp_data.rl.envs import HintEnv
+
+        env = HintEnv(env, job.hint_spec)
     obs_dim = int(env.observation_space.shape[0])
     scripted = ScriptedDriver(max_agents=max_agents)
     learned = _CheckpointPolicy(job.checkpoint_path, obs_dim) if job.policy == "checkpoint" else None
@@ -103,7 +109,10 @@ def run_job(job: RolloutJob) -> dict[str, Any]:
     try:
         for episode, seed in zip(job.episodes, job.seeds, strict=True):
             action_rng = np.random.default_rng(derive_seed(job.run_seed, "rollout-random-policy", episode))
-            obs, info = env.reset(seed=seed)
+            if job.hint_spec is not None:  # the plan of env.reset(seed=seed), without a scripted prefix
+                obs, info = env.reset(options={"episode_seed": seed, "density": job.density, "episode": episode})
+            else:
+                obs, info = env.reset(seed=seed)
             scripted.reset()
             if learned is not None:
                 learned.reset()
@@ -111,23 +120,25 @@ def run_job(job: RolloutJob) -> dict[str, Any]:
             while not done:
                 ego = env.unwrapped.ego
                 t = step * 0.1
+                raw = obs[:raw_dim]
                 add_agents(episode, step)
                 if step % job.hint_period == 0:
-                    cond = condition_from_obs(obs, job.scenario, job.density, max_agents)
+                    cond = condition_from_obs(raw, job.scenario, job.density, max_agents)
                     add("conditions", episode=episode, step=step, time=t, condition_key=cond.key,
                         prompt_hash=cond.prompt_hash(job.template_version), condition_json=cond.canonical_json(),
                         **cond.fields)
                 if job.policy == "scripted":
-                    action = scripted(obs)
+                    action = scripted(raw)
                 elif job.policy == "random":
                     action = action_rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
                 else:
                     action = learned(obs)
                 next_obs, reward, terminated, truncated, step_info = env.step(action)
+                reward = step_info.get("env_reward", reward)  # the env's scalar (llm-reward's learner sees another)
                 r = step_info["rewards"]
                 add("steps", episode=episode, step=step, time=t, ego_x=ego.x, ego_y=ego.y,
                     ego_heading=ego.heading, ego_speed=ego.speed, ego_accel=ego.accel, ego_yaw_rate=ego.yaw_rate,
-                    ego_steer=ego.steer, obs=np.asarray(obs, dtype=np.float32), action_throttle=float(action[0]),
+                    ego_steer=ego.steer, obs=np.asarray(raw, dtype=np.float32), action_throttle=float(action[0]),
                     action_steer=float(action[1]), reward=reward, reward_safety=r["safety"],
                     reward_efficiency=r["efficiency"], reward_comfort=r["comfort"], terminated=terminated,
                     truncated=truncated)

@@ -235,3 +235,49 @@ def test_llm_reward_reflection_rounds_version_the_hints(base: dict[str, Any], tm
     assert set(reflection["factors"]) == {"safety", "efficiency", "comfort"} and reflection["prompt_sha256"]
     final = open_artifact(doc["artifact"], home)
     assert final.inputs[0] == revised.id  # the last round trained on the revised version
+
+
+def test_a_hint_checkpoint_rolls_out_with_its_hints_and_renders(trained: dict[str, Any], base: dict[str, Any],
+                                                                  tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """``rollout --policy`` of an hcrmp checkpoint acts on the observation its evaluation gives it (raw + ASR +
+    lambda through the Semantic Cache), records the raw one, and ``render`` draws the episode."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from hcrmp_data.rl.envs import EnvSpec, HintEnv
+    from hcrmp_data.rl.policy import MeanPolicy, load_policy
+    from hcrmp_data.rollout.build import episode_seed
+    from hcrmp_data.sim import make_env
+    from hcrmp_data.sim.observation import obs_size
+    from hcrmp_data.store import open_artifact
+
+    home = copy_home({"home": trained["home"]}, tmp_path / "h")
+    args = ["rollout", "--policy", trained["artifact"], "--scenario", "overtaking", "--density", "low",
+            "--episodes", "1", "--seed", "3"]
+    doc = invoke(home, *args)
+    rollout = open_artifact(doc["artifact"], home)
+    assert rollout.inputs == (trained["artifact"], base["hints"])  # the hints are an input: another version, another id
+    assert invoke(home, *args)["created"] is False
+    steps = pq.read_table(rollout.path / "steps.parquet").to_pylist()
+    assert len(steps[0]["obs"]) == obs_size(10)
+
+    ckpt = open_artifact(trained["artifact"], home)  # the same episode, stepped here as evaluation would
+    spec = EnvSpec("hcrmp", "overtaking", "low", 3, hints=str(open_artifact(base["hints"], home).path),
+                   home=str(home), cache=dict(ckpt.config["scm"]), cache_per_episode=True)
+    env = HintEnv(make_env("overtaking", "low", log_dir=tmp_path / "logs"), spec)
+    policy = MeanPolicy(load_policy(ckpt.path))
+    obs, _ = env.reset(options={"episode_seed": episode_seed(3, 0), "density": "low", "episode": 0})
+    try:
+        for row in steps[:40]:
+            action = policy(obs)
+            assert np.allclose(obs[:obs_size(10)], row["obs"]) and np.allclose(action, [row["action_throttle"],
+                                                                                        row["action_steer"]])
+            obs, *_ = env.step(action)
+    finally:
+        env.close()
+
+    png = invoke(home, "render", doc["artifact"], "--episode", "0", "--out", str(tmp_path / "ep.png"))
+    assert Path(png["path"]).stat().st_size > 10_000
+    err = error_of(home, capsys, "rollout", "--policy", str(ckpt.path), "--episodes", "1")
+    assert "reads hints" in err and "artifact id" in err

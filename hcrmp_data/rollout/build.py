@@ -25,7 +25,8 @@ def episode_seed(seed: int, episode: int) -> int:
 
 
 def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str, Any], tuple[str, ...]]:
-    """(policy kind, checkpoint path, identity for the config, input artifact ids)."""
+    """(policy kind, checkpoint path, identity for the config, input artifact ids: a hint-method
+    checkpoint's id and its hints')."""
     import json
 
     from hcrmp_data.store import Store, file_hash
@@ -51,8 +52,13 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
             f"--policy {policy!r}: not scripted, random, a checkpoint directory or an artifact id under "
             f"{store.root} ({exc})"
         ) from exc
-    hints = tuple(i for i in artifact.inputs if i.startswith("hints-")) if _reads_hints(artifact.config) else ()
-    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id, *hints[:1])
+    if not _reads_hints(artifact.config):
+        return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id,)
+    hints = [i for i in artifact.inputs if i.startswith("hints-")]
+    if not hints:
+        raise ConfigError(f"--policy {artifact.id}: a {artifact.config.get('method')} checkpoint without a hints "
+                          "input in its manifest; retrain it with hcrmp-data train --hints HINTS_ID")
+    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id, hints[0])
 
 
 def _reads_hints(checkpoint_config: dict[str, Any]) -> bool:
@@ -64,6 +70,7 @@ def _reads_hints(checkpoint_config: dict[str, Any]) -> bool:
 
 def _hint_spec(config: RolloutConfig, home: Path, checkpoint: str) -> Any:
     """The learner env of a hint-method checkpoint: its hints through a fresh Semantic Cache per episode.
+    The checkpoint is checked first (file hashes, observation layout, its hints in the store).
 
     As in its evaluation (``rl.eval_stage``): the checkpoint's hint period, memory-bank settings and
     observation slots; the cache's late and missed answers are drawn from the rollout's seed.
@@ -73,8 +80,6 @@ def _hint_spec(config: RolloutConfig, home: Path, checkpoint: str) -> Any:
     from hcrmp_data.store import Store
 
     ck = open_checkpoint(Store(home), checkpoint)
-    if not ck.method.needs_hints:
-        return None
     cfg = ck.config
     return EnvSpec(ck.method.name, config.scenario, config.density, config.seed, hint_period=int(cfg["hint_period"]),
                    hints=ck.hints_path, home=str(home), cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
@@ -95,7 +100,7 @@ def build_rollout(home: str | Path, config: RolloutConfig,
     pin_env_threads(1)
     home = Path(home)
     kind, ckpt_path, policy_identity, inputs = _resolve_policy(config.policy, home)
-    hint_spec = _hint_spec(config, home, inputs[0]) if kind == "checkpoint" and len(inputs) > 1 else None
+    hint_spec = _hint_spec(config, home, inputs[0]) if len(inputs) > 1 else None
     identity = {k: v for k, v in asdict(config).items() if k not in ("workers", "policy")}
     identity.update(policy_identity, template_version=TEMPLATE_VERSION)
     spec = ArtifactSpec(kind=ROLLOUT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION,

@@ -67,9 +67,11 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
     out = Path(out)
     index = read_index(out)
     index.pop(profile, None)
-    ids = reference_ids(Store(home), artifacts)
+    source = Store(home)
+    ids = reference_ids(source, artifacts)
     target = Store(out)
     _remove_unreferenced(target, index, keep=set(ids))
+    _remove_replaced(target, source, ids, index)
     merge_stores(target, [home], only=set(ids))
     for aid in ids:
         artifact = target.open(aid)
@@ -106,6 +108,28 @@ def _remove_unreferenced(target: Store, index: dict[str, dict[str, str]], keep: 
             shutil.rmtree(artifact.path)
             removed.append(artifact.id)
     return removed
+
+
+def _remove_replaced(target: Store, source: Store, ids: list[str], index: dict[str, dict[str, str]]) -> None:
+    """Delete the shipped copies that this run rebuilt with other content, so that its own replace them.
+
+    Same id, other content: a platform-class artifact (FAISS retrieval, torch weights) rebuilt on a
+    machine of another ISA level. Kept, the run's checkpoints would name inputs whose hashes are not the
+    shipped ones. A copy another shipped profile also names cannot be swapped under it: re-ship that one.
+    """
+    others = {i for stages in index.values() for i in reference_ids(target, stages)}
+    for aid in ids:
+        if not target.exists(aid):
+            continue
+        if target.open(aid).manifest.get("content_hash") == source.open(aid).manifest.get("content_hash"):
+            continue
+        if aid in others:
+            names = sorted(p for p, stages in index.items() if aid in reference_ids(target, stages))
+            raise SystemExit(f"{target.home}: {aid} was rebuilt with other content (another platform?) and profile(s) "
+                             f"{', '.join(names)} ship the old copy; re-ship them on this machine too")
+        path = target.path_for(aid)
+        _make_writable(path)
+        shutil.rmtree(path)
 
 
 def _write_index(out: Path, index: dict[str, dict[str, str]]) -> None:

@@ -1,0 +1,48 @@
+"""``make reference``'s ``ship`` on a machine of another platform class: the same ids, other bytes.
+
+A platform-class artifact (FAISS retrieval hints, torch weights) rebuilt on another ISA level keeps its
+id and gets another content hash. Shipping such a run must replace the old copy, or the new checkpoints
+would name inputs whose hashes are not the shipped ones.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hcrmp_data.pipelines.reference import read_index, ship
+from hcrmp_data.store import Store
+from tests.store.helpers import spec, steps_table
+
+
+def _home(root: Path, weights: bytes) -> tuple[Path, str]:
+    store = Store(root)
+
+    def fill(writer):  # type: ignore[no-untyped-def]
+        writer.write_table("steps", steps_table())
+        writer.write_bytes("weights.bin", weights)
+
+    artifact, _ = store.build(spec(determinism="platform"), fill)
+    return root, artifact.id
+
+
+def test_a_rebuilt_platform_artifact_replaces_the_shipped_copy(tmp_path: Path) -> None:
+    old_home, aid = _home(tmp_path / "v4", b"\x01" * 64)
+    new_home, same = _home(tmp_path / "v3", b"\x02" * 64)
+    assert same == aid
+    out = tmp_path / "checkpoints"
+    ship(old_home, {"train/a": aid}, "smoke", out)
+    ship(new_home, {"train/a": aid}, "smoke", out)
+    assert (Store(out).path_for(aid) / "weights.bin").read_bytes() == b"\x02" * 64
+    assert read_index(out) == {"smoke": {"train/a": aid}}
+
+
+def test_a_copy_another_profile_ships_is_not_swapped_under_it(tmp_path: Path) -> None:
+    old_home, aid = _home(tmp_path / "v4", b"\x01" * 64)
+    new_home, _ = _home(tmp_path / "v3", b"\x02" * 64)
+    out = tmp_path / "checkpoints"
+    ship(old_home, {"train/a": aid}, "paper-lite", out)
+    with pytest.raises(SystemExit, match="paper-lite ship the old copy"):
+        ship(new_home, {"train/a": aid}, "smoke", out)
+    assert (Store(out).path_for(aid) / "weights.bin").read_bytes() == b"\x01" * 64

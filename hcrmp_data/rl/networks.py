@@ -14,6 +14,12 @@ the GRU and runs the MLP on the J frames concatenated, which with J=1 is SB3's `
 
 Actor and critics have separate trunks (the paper's "independent representation learning for
 distinct objectives"), so the N critics never share features with each other or with the actor.
+
+With ``normalize_obs`` every network sees each observation entry standardised by a running mean and
+variance (SB3's ``VecNormalize(norm_obs=True)``, clipped to +-10), kept in the model as buffers so a
+loaded checkpoint normalises exactly as in training; the learner updates them once per rollout
+(``ObservationNormalizer.update``). A constant entry (a hint feature that never changes in a
+condition) then reads 0 whatever its value.
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ class NetworkConfig:
     # alpha = beta of the starting policy (the head's bias); None: softplus(0) + 1 = 1.69, an action std of
     # ~0.5 on [-1, 1]. 8 gives ~0.24: the spread that exploration on the road needs (docs/rl.md).
     init_concentration: float | None = None
+    normalize_obs: bool = False  # standardise each observation entry by running statistics (ObservationNormalizer)
 
     def __post_init__(self) -> None:
         if self.frames < 1:
@@ -65,6 +72,41 @@ def _init(layer: nn.Linear, gain: float, ortho: bool) -> nn.Linear:
         nn.init.orthogonal_(layer.weight, gain)
         nn.init.zeros_(layer.bias)
     return layer
+
+
+class ObservationNormalizer(nn.Module):
+    """``(obs - mean) / sqrt(var + eps)``, clipped to +-``clip``, with running per-entry statistics.
+
+    The statistics start at mean 0, variance 1 (a count of ``1e-4``, as SB3's ``RunningMeanStd``) and
+    merge each batch by the parallel-variance rule, in float64; the forward pass rounds them to float32.
+    """
+
+    eps = 1e-8
+    clip = 10.0
+
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__()
+        self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
+        self.register_buffer("mean", torch.zeros(obs_dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(obs_dim, dtype=torch.float64))
+
+    def update(self, obs: torch.Tensor) -> None:
+        """Merge a batch of observations ``[..., obs_dim]`` into the running statistics."""
+        batch = obs.reshape(-1, self.mean.numel()).double()
+        n = batch.shape[0]
+        if n == 0:
+            return
+        batch_mean, batch_var = batch.mean(0), batch.var(0, unbiased=False)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        m2 = self.var * self.count + batch_var * n + delta.square() * self.count * n / total
+        self.mean.add_(delta * n / total)
+        self.var.copy_(m2 / total)
+        self.count.copy_(total)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        shift, scale = self.mean.float(), (self.var + self.eps).rsqrt().float()
+        return ((frames - shift) * scale).clamp(-self.clip, self.clip)
 
 
 class FrameEncoder(nn.Module):
@@ -114,6 +156,7 @@ class ActorCritic(nn.Module):
         self.act_dim = int(act_low.numel())
         self.register_buffer("act_low", act_low.detach().clone().float())
         self.register_buffer("act_scale", (act_high - act_low).detach().clone().float())
+        self.obs_norm = ObservationNormalizer(obs_dim) if cfg.normalize_obs else None
         self.actor_trunk = FrameEncoder(obs_dim, cfg)
         self.actor_head = _init(nn.Linear(self.actor_trunk.out_dim, 2 * self.act_dim), 0.01, cfg.ortho_init)
         if cfg.init_concentration is not None:  # softplus(b) + 1 = c  <=>  b = log(exp(c - 1) - 1)
@@ -128,8 +171,12 @@ class ActorCritic(nn.Module):
     def n_critics(self) -> int:
         return len(self.critic_heads)
 
+    def normalized(self, frames: torch.Tensor) -> torch.Tensor:
+        """What the trunks read: ``frames`` standardised by the running statistics, or as they are."""
+        return frames if self.obs_norm is None else self.obs_norm(frames)
+
     def _alpha_beta(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return F.softplus(self.actor_head(self.actor_trunk(frames))).add(1.0).chunk(2, dim=-1)
+        return F.softplus(self.actor_head(self.actor_trunk(self.normalized(frames)))).add(1.0).chunk(2, dim=-1)
 
     def distribution(self, frames: torch.Tensor) -> Beta:
         """The policy over ``x`` in [0, 1]^act_dim for a batch of frame windows ``[B, J, obs_dim]``."""
@@ -163,7 +210,8 @@ class ActorCritic(nn.Module):
     def values(self, frames: torch.Tensor) -> torch.Tensor:
         """Critic values ``[n_critics, B]``."""
         pairs = zip(self.critic_trunks, self.critic_heads, strict=True)
-        return torch.stack([head(trunk(frames)).squeeze(-1) for trunk, head in pairs])
+        inputs = self.normalized(frames)
+        return torch.stack([head(trunk(inputs)).squeeze(-1) for trunk, head in pairs])
 
     def sample(self, frames: torch.Tensor) -> torch.Tensor:
         """A clamped Beta sample ``x`` in [eps, 1-eps]: store and score this value, not the raw draw."""

@@ -276,6 +276,9 @@ def collect_rollout(
     hint it was collected under. Only the draw runs per step: the log-densities and the critics'
     values are computed once over the whole rollout afterwards (elementwise, so the same bits as
     scoring each step alone), since a torch call on one sample costs more in dispatch than in arithmetic.
+    With ``network.normalize_obs`` the rollout's observations then join the running statistics, before
+    the values are computed: the log-densities are of the stored (alpha, beta), so they stay those of
+    the policy that drew each action.
     """
     T, (N, J, obs_dim) = len(rollout.x), cursor.window.shape
     act_low, act_scale = model.act_low.numpy(), model.act_scale.numpy()
@@ -305,6 +308,8 @@ def collect_rollout(
         cursor.obs, cursor.infos = obs, infos
         push_frame(cursor.window, np.asarray(obs, dtype=np.float32), done)
 
+    if model.obs_norm is not None:  # the newest frame of every window: each observation acted on, once
+        model.obs_norm.update(torch.from_numpy(rollout.frames[:, :, -1]))
     with torch.inference_mode():
         rollout.logp[:] = model.log_prob(model.beta(torch.from_numpy(rollout.conc)), torch.from_numpy(rollout.x))
         flat = torch.from_numpy(rollout.frames.reshape(T * N, J, obs_dim))

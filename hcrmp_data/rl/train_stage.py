@@ -50,7 +50,7 @@ if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 CHECKPOINT_FORMAT = 2  # policy/ names its manifest checkpoint.json: store scans take any manifest.json for an artifact
-CHECKPOINT_IMPL = 7  # bump when training writes other bytes for the same config (7: the curve's share_stuck column)
+CHECKPOINT_IMPL = 8  # bump when training writes other bytes for the same config (8: observation normalisation)
 HINTS_FORMAT = 1  # the hints artifact format this stage reads
 OUTCOME_COLUMNS = {"delivered": "hint_delivered", "late->fallback": "hint_late", "invalid->fallback": "hint_invalid",
                    "miss->fallback": "hint_missed", "miss->default": "hint_missed",

@@ -1,4 +1,4 @@
-"""The Beta policy stays finite at its bounds, the GRU sees its window, critics are independent."""
+"""The Beta policy stays finite at its bounds, the GRU sees its window, critics are independent, observations normalise."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from hcrmp_data.errors import ConfigError
-from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
+from hcrmp_data.rl.networks import ActorCritic, NetworkConfig, ObservationNormalizer
 
 LOW, HIGH = torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 2.0])
 
@@ -98,3 +98,31 @@ def test_init_concentration_sets_the_starting_spread() -> None:
         torch.testing.assert_close(param, torch.full_like(param, 8.0), rtol=0.01, atol=0.0)
     torch.testing.assert_close(default.concentration1.mean(), torch.tensor(1.0 + 0.6931), rtol=0.01, atol=0.0)
     assert (narrow.stddev < 0.52 * default.stddev).all()  # Beta(8, 8): std 0.121 of [0, 1], against 0.239
+
+
+def test_observation_statistics_merge_batches_like_one_pass_and_zero_a_constant_entry() -> None:
+    model = make(normalize_obs=True)
+    assert make().obs_norm is None
+    torch.manual_seed(1)
+    obs = torch.randn(3000, 3, dtype=torch.float64) * torch.tensor([0.1, 20.0, 0.0]) + torch.tensor([1.0, -5.0, 7.0])
+    for chunk in obs.split(700):  # uneven batches, as rollouts of any length
+        model.obs_norm.update(chunk)
+    torch.testing.assert_close(model.obs_norm.mean, obs.mean(0), rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(model.obs_norm.var, obs.var(0, unbiased=False), rtol=1e-4, atol=1e-5)  # the 1e-4 prior
+    z = model.normalized(obs[:1000].float())
+    torch.testing.assert_close(z[:, :2].mean(0), torch.zeros(2), atol=0.1, rtol=0.0)
+    torch.testing.assert_close(z[:, :2].std(0), torch.ones(2), atol=0.1, rtol=0.0)
+    assert z[:, 2].abs().max() < 1e-3  # the constant entry reads ~0, whatever its value (7)
+    assert model.normalized(torch.full((1, 3), 1e6)).max() == ObservationNormalizer.clip
+
+
+def test_observation_statistics_travel_in_the_state_dict() -> None:
+    trained, fresh = make(normalize_obs=True, frames=2), make(normalize_obs=True, frames=2)
+    trained.obs_norm.update(torch.randn(50, 3) * 4.0 + 2.0)
+    frames = torch.randn(8, 2, 3)
+    assert not torch.equal(trained.values(frames), fresh.values(frames))
+    fresh.load_state_dict(trained.state_dict())  # what load_policy and resume do
+    assert torch.equal(fresh.values(frames), trained.values(frames))
+    assert torch.equal(fresh.distribution(frames).mean, trained.distribution(frames).mean)
+    with pytest.raises(RuntimeError, match="obs_norm"):  # a checkpoint from before normalize_obs
+        make(normalize_obs=True, frames=2).load_state_dict(make(frames=2).state_dict())

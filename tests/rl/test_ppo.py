@@ -271,3 +271,17 @@ def test_async_workers_give_the_same_bytes_as_in_process_envs(pendulum_fn) -> No
     sync = train(tiny(seed=9, total_steps=128), [pendulum_fn] * 2)
     spawned = train(tiny(seed=9, total_steps=128, vector_env="async"), [pendulum_fn] * 2)
     assert_bitwise_equal(params(sync.model), params(spawned.model))
+
+
+def test_observation_statistics_count_every_observation_and_resume_with_the_weights(tmp_path, countdown) -> None:
+    fns = [lambda: countdown(length=5)] * 2
+    net = NetworkConfig(hidden_sizes=(16,), gru_size=0, normalize_obs=True)
+    head = train(tiny(seed=4, total_steps=128, network=net), fns, checkpoint_dir=tmp_path / "run")
+    stats = head.model.obs_norm
+    assert stats.count.item() == pytest.approx(128 + 1e-4)  # one rollout of 2 envs x 64 steps
+    assert stats.mean.abs().sum() > 0 and not torch.equal(stats.var, torch.ones_like(stats.var))  # off (0, 1)
+    assert_bitwise_equal(params(load_policy(tmp_path / "run" / "last")), params(head.model))
+
+    shutil.copytree(tmp_path / "run", tmp_path / "copy")
+    resumed = train(tiny(seed=4, total_steps=256, network=net), fns, checkpoint_dir=tmp_path / "copy", resume=True)
+    assert resumed.model.obs_norm.count.item() == pytest.approx(256 + 1e-4)

@@ -27,7 +27,8 @@ DEFAULT_PPO: dict[str, Any] = {
     "ent_coef": 0.0,
     "clip_range": 0.2,
     "vector_env": "async",
-    "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64, "init_concentration": 8.0, "normalize_obs": True},
+    "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64, "init_concentration": 8.0,
+                "normalize_obs": True},
 }
 
 

@@ -6,9 +6,9 @@ checkpoint's curve table. Measured here (seed 0, version 7: observation normalis
 2 updates 88% of the episodes leave the road and the mean return is -8.5; over the last 8, 5% and -0.7.
 It learns faster than version 5 did (over the first 4 updates 64% off the road, 87% in version 5), so
 the start is the first 2 updates. Version 5 (one throttle/brake gain, scripted-prefix starts) gave 87% ->
-12% and -8.1 -> -1.4 over the first 4 and the last 8; version 4 86% -> 0% and -9.2 -> -6.6. The learner and reward before issue 13 gave, on the same
-run, 89% off the road at the start, still 53% over the last 8 updates, and a return that fell from
--11.8 to -15.6: both assertions below fail on it.
+12% and -8.1 -> -1.4 over the first 4 and the last 8; version 4 86% -> 0% and -9.2 -> -6.6. The
+learner and reward before issue 13 gave, on the same run, 89% off the road at the start, still 53%
+over the last 8 updates, and a return that fell from -11.8 to -15.6: both assertions below fail on it.
 """
 
 from __future__ import annotations

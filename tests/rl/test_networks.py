@@ -1,4 +1,5 @@
-"""The Beta policy stays finite at its bounds, the GRU sees its window, critics are independent, observations normalise."""
+"""The Beta policy stays finite at its bounds, the GRU sees its window, critics are independent,
+observations normalise."""
 
 from __future__ import annotations
 

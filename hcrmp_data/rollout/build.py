@@ -54,11 +54,10 @@ def _resolve_policy(policy: str, home: Path) -> tuple[str, str | None, dict[str,
         ) from exc
     if not _reads_hints(artifact.config):
         return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id,)
-    hints = [i for i in artifact.inputs if i.startswith("hints-")]
-    if not hints:
-        raise ConfigError(f"--policy {artifact.id}: a {artifact.config.get('method')} checkpoint without a hints "
-                          "input in its manifest; retrain it with hcrmp-data train --hints HINTS_ID")
-    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id, hints[0])
+    from hcrmp_data.rl.eval_stage import open_checkpoint
+
+    hints = Path(open_checkpoint(store, artifact.id).hints_path or "").name  # checked as eval checks it
+    return "checkpoint", str(artifact.path), {"policy": "checkpoint"}, (artifact.id, hints)
 
 
 def _reads_hints(checkpoint_config: dict[str, Any]) -> bool:
@@ -68,22 +67,20 @@ def _reads_hints(checkpoint_config: dict[str, Any]) -> bool:
     return method is not None and method.needs_hints
 
 
-def _hint_spec(config: RolloutConfig, home: Path, checkpoint: str) -> Any:
+def _hint_spec(config: RolloutConfig, home: Path, checkpoint: str, hints: str) -> Any:
     """The learner env of a hint-method checkpoint: its hints through a fresh Semantic Cache per episode.
-    The checkpoint is checked first (file hashes, observation layout, its hints in the store).
 
     As in its evaluation (``rl.eval_stage``): the checkpoint's hint period, memory-bank settings and
     observation slots; the cache's late and missed answers are drawn from the rollout's seed.
     """
     from hcrmp_data.rl.envs import EnvSpec
-    from hcrmp_data.rl.eval_stage import open_checkpoint
     from hcrmp_data.store import Store
 
-    ck = open_checkpoint(Store(home), checkpoint)
-    cfg = ck.config
-    return EnvSpec(ck.method.name, config.scenario, config.density, config.seed, hint_period=int(cfg["hint_period"]),
-                   hints=ck.hints_path, home=str(home), cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
-                   max_agents=int(cfg["max_agents"]))
+    store = Store(home)
+    cfg = store.open(checkpoint).config
+    return EnvSpec(str(cfg["method"]), config.scenario, config.density, config.seed,
+                   hint_period=int(cfg["hint_period"]), hints=str(store.path_for(hints)), home=str(home),
+                   cache=dict(cfg.get("scm") or {}), cache_per_episode=True, max_agents=int(cfg["max_agents"]))
 
 
 def build_rollout(home: str | Path, config: RolloutConfig,
@@ -100,7 +97,7 @@ def build_rollout(home: str | Path, config: RolloutConfig,
     pin_env_threads(1)
     home = Path(home)
     kind, ckpt_path, policy_identity, inputs = _resolve_policy(config.policy, home)
-    hint_spec = _hint_spec(config, home, inputs[0]) if len(inputs) > 1 else None
+    hint_spec = _hint_spec(config, home, *inputs) if len(inputs) > 1 else None
     identity = {k: v for k, v in asdict(config).items() if k not in ("workers", "policy")}
     identity.update(policy_identity, template_version=TEMPLATE_VERSION)
     spec = ArtifactSpec(kind=ROLLOUT_KIND, format_version=FORMAT_VERSION, impl_version=IMPL_VERSION,

@@ -19,7 +19,7 @@ DEFAULT_PPO: dict[str, Any] = {
     "n_steps": 256,
     "minibatch_size": 256,
     "n_epochs": 10,
-    "gamma": 0.99,
+    "gamma": 0.995,  # version 8: the end of a 30-50 s episode reaches the decisions (docs/rl.md)
     "gae_lambda": 0.95,
     "learning_rate": 3e-4,
     "anneal_lr": True,
@@ -46,6 +46,7 @@ class TrainConfig:
     demo_starts: float = 0.5  # share of training episodes that start where a scripted prefix left off (docs/rl.md)
     demo_horizon: float = 0.5  # the longest scripted prefix, as a share of the scenario's time limit
     stuck_limit: float = 0.0  # s: a training episode whose ego stands this long ends as a failure (rl.envs); 0: never
+    timeout_penalty: float = 0.5  # share of the crash's penalty a training episode pays at the time limit (rl.envs)
     iterations: int = 0  # llm-reward reflection rounds: K revised hints versions, K + 1 trainings (docs/rl.md)
     semantic_embedder: str = "minilm"  # vlm-reward's text encoder (kb.embedders; "hash" is fast, for tests)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of DEFAULT_PPO (e.g. n_envs, network.frames)
@@ -72,6 +73,9 @@ class TrainConfig:
         if not isinstance(self.stuck_limit, (int, float)) or not self.stuck_limit >= 0.0:
             raise ConfigError(f"train.stuck_limit: must be seconds >= 0 (0: never end a standing episode), got "
                               f"{self.stuck_limit!r}")
+        if not isinstance(self.timeout_penalty, (int, float)) or not 0.0 <= self.timeout_penalty <= 1.0:
+            raise ConfigError(f"train.timeout_penalty: must be a share in [0, 1] of the crash's penalty (0: none), got "
+                              f"{self.timeout_penalty!r}")
         if self.iterations < 0:
             raise ConfigError(f"--iterations: must be >= 0, got {self.iterations}")
         for key in ("seed", "total_steps", "reward_components", "critic_weights"):

@@ -20,6 +20,12 @@
   and wait for the time limit; measured over the 12 cells it helped hcrmp merge and cost other cells as
   much, so it is off by default (docs/rl.md, "Tried: ending standing episodes"). Evaluation episodes
   always run to the time limit, where standing counts as a timeout, as the paper's metrics count it.
+* **The time limit as a failure.** With ``timeout_penalty > 0`` (``train.timeout_penalty``: 0.5 by
+  default since version 8; ``EnvSpec``'s own default is 0) a training episode that reaches the time
+  limit terminates (the time left is in the observation, so the state is Markov and the value target is
+  the penalty, not a bootstrap) and pays that share of the failure's penalty, split over the components
+  as the crash's. SR counts a timeout as a failure; the share is at most 1, so waiting never costs more
+  than crashing. Evaluation episodes are truncated at the limit as before (docs/rl.md, "Version 8").
 * **Hints.** At every hint period (step 0, 10, 20, ... = each simulated second) it turns the raw
   observation into a condition (``hints.conditions.condition_from_obs``) and asks its Semantic Cache;
   the hint is held until the next period. The policy's observation is
@@ -103,6 +109,7 @@ class EnvSpec:
     demo_starts: float = 0.0  # share of training episodes that start after a scripted prefix (module doc)
     demo_horizon: float = 0.5  # the longest prefix, as a share of the scenario's time limit
     stuck_limit: float = 0.0  # s standing that end a training episode as a failure (module doc); 0: never
+    timeout_penalty: float = 0.0  # share of the failure's penalty a training episode pays at the time limit
 
     def __post_init__(self) -> None:
         get_method(self.method)
@@ -162,6 +169,11 @@ class HintEnv(gym.Wrapper):
 
             self._stuck_steps = max(1, math.ceil((spec.stuck_limit - 1e-9) / STEP_LENGTH))
             self._stuck_penalty = failure_shares()
+        self._timeout_penalty: dict[str, float] = {}  # each component's penalty at a training time limit (module doc)
+        if spec.timeout_penalty > 0:
+            from hcrmp_data.sim.rewards import failure_shares
+
+            self._timeout_penalty = {c: spec.timeout_penalty * v for c, v in failure_shares().items()}
 
     # ---- episodes --------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):  # noqa: ANN201
@@ -232,6 +244,12 @@ class HintEnv(gym.Wrapper):
         info["outcome"] = "stuck"
         return True, reward + env.weights.combine(penalty)
 
+    def _time_out(self, reward: float, info: dict[str, Any]) -> float:
+        """The time limit ends a training episode as a failure: the time left is observed, so it terminates."""
+        penalty = self._timeout_penalty
+        info["rewards"] = {c: info["rewards"][c] + penalty[c] for c in COMPONENTS}
+        return reward + self.env.unwrapped.weights.combine(penalty)
+
     def _fixed_density(self) -> str:
         return "medium" if self.spec_.density == "mixed" else self.spec_.density
 
@@ -249,6 +267,8 @@ class HintEnv(gym.Wrapper):
         self._local_steps += 1
         if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
+        if self._training and truncated and self._timeout_penalty:
+            terminated, truncated, reward = True, False, self._time_out(float(reward), info)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))
             self._outcomes[outcome] = self._outcomes.get(outcome, 0) + 1

@@ -162,7 +162,7 @@ def train_checkpoint(home: str | Path, config: TrainConfig, hints: str | None = 
                              hints=str(hints_artifact.path) if hints_artifact is not None else None,
                              home=home_str, cache=scm, max_agents=config.max_agents,
                              demo_starts=config.demo_starts, demo_horizon=config.demo_horizon,
-                             stuck_limit=config.stuck_limit)
+                             stuck_limit=config.stuck_limit, timeout_penalty=config.timeout_penalty)
                      for i in range(ppo.n_envs)]
             semantic = config.semantic_embedder if method.reward == "semantic" else None
 

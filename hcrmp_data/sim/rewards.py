@@ -35,8 +35,9 @@ The scales are chosen so that each term ranks behaviours the way a driver would:
   whether to finish. Methods with one critic sum the components and see the same reward as before.
 * Time costs: without the time cost a car standing still until the time limit pays nothing, and under
   a noisy policy that beats driving, which risks the terminal penalty. With it standing still costs
-  0.02 per step, at most 0.02 / (1 - gamma) = 2 discounted at gamma 0.99: still far less than a crash,
-  so a policy never prefers crashing to waiting, but waiting is not free.
+  0.02 per step, at most 0.02 / (1 - gamma) = 4 discounted at gamma 0.995: less than a crash, so a
+  policy never prefers crashing to waiting, but waiting is not free. Training adds half of the crash's
+  penalty at the time limit (``train.timeout_penalty``, rl.envs; version 8): a timeout fails the task.
 """
 
 from __future__ import annotations

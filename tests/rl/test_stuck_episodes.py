@@ -72,8 +72,14 @@ def test_a_negative_limit_is_refused(value: object) -> None:
         TrainConfig(method="ppo", stuck_limit=value)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("value", [-0.1, 1.5, float("nan"), "0.5"])
+def test_a_timeout_penalty_outside_0_1_is_refused(value: object) -> None:
+    with pytest.raises(ConfigError, match="train.timeout_penalty"):
+        TrainConfig(method="ppo", timeout_penalty=value)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(("field", "value"), [("stuck_limit", 5.0), ("stuck_limit", 10.0), ("demo_starts", 0.0),
-                                              ("demo_horizon", 0.25)])
+                                              ("demo_horizon", 0.25), ("timeout_penalty", 0.0)])
 def test_the_episode_fields_enter_the_checkpoint_id(tmp_path: Path, field: str, value: float) -> None:
     """A run with other standing or prefix settings trains other weights, so it must not find this one's."""
     from hcrmp_data.rl.train_stage import train_spec
@@ -82,3 +88,26 @@ def test_the_episode_fields_enter_the_checkpoint_id(tmp_path: Path, field: str, 
     other = TrainConfig(method="ppo", scenario="overtaking", density="low", steps=1024, **{field: value})
     assert train_spec(tmp_path, base, None)[0].id != train_spec(tmp_path, other, None)[0].id
     assert train_spec(tmp_path, base, None)[0].config[field] == getattr(base, field)
+
+
+def test_the_time_limit_ends_a_training_episode_with_its_penalty(sumo_env: HcrmpDrivingEnv) -> None:
+    """``timeout_penalty``: the time limit terminates a training episode (the time left is observed) with that
+    share of the crash's penalty on every component; evaluation episodes are truncated as before."""
+    limit = round(SPECS["overtaking"].time_limit / STEP_LENGTH)
+    env = HintEnv(sumo_env, EnvSpec("ppo", "overtaking", "low", 0, timeout_penalty=0.5))
+    env.reset(seed=1)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(BRAKE)
+        steps += 1
+        if terminated or truncated:
+            break
+    assert (steps, info["outcome"], terminated, truncated) == (limit, "timeout", True, False)
+    for c in COMPONENTS:
+        assert info["rewards"][c] == pytest.approx(-0.5 * TERMINAL_PENALTY / 3, abs=0.05)
+    env.reset(options={"episode_seed": 2**31 + 1})
+    while True:
+        _, _, terminated, truncated, info = env.step(BRAKE)
+        if terminated or truncated:
+            break
+    assert (terminated, truncated) == (False, True)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hcrmp_data.names import COMPONENTS
+from hcrmp_data.rl.config import DEFAULT_PPO, TrainConfig
 from hcrmp_data.sim.rewards import SUCCESS_BONUS, TERMINAL_PENALTY, TIME_COST, components
 
 LIMIT, DT = 25.0, 0.1
@@ -41,7 +42,8 @@ def test_success_pays_once_and_a_crash_outweighs_waiting() -> None:
     assert total(LIMIT, success=True) - total(LIMIT) == pytest.approx(SUCCESS_BONUS)
     for end in ({"collided": True}, {"off_road": True}):
         assert total(**end) - total() == pytest.approx(-TERMINAL_PENALTY)
-    assert TERMINAL_PENALTY > 2 * TIME_COST / (1 - 0.99)  # waiting forever costs far less than a crash
+    gamma, timeout = DEFAULT_PPO["gamma"], TrainConfig().timeout_penalty
+    assert TERMINAL_PENALTY > TIME_COST / (1 - gamma) + timeout * TERMINAL_PENALTY  # waiting costs less than a crash
 
 
 def test_risk_is_safety_progress_is_efficiency() -> None:

@@ -5,15 +5,17 @@ this parent never imports it), ``--updates`` PPO updates of n_envs x n_steps (4 
 
 * ``ours-ppo``: ``rl.train_stage.train_checkpoint`` itself, i.e. what ``hcrmp-data train --method ppo``
   does: DEFAULT_PPO as ``resolve_ppo`` resolves it (today 4 envs in async spawned workers, n_steps 256,
-  minibatch 256, 10 epochs, lr 3e-4 annealed, reward normalisation, Beta policy, GRU 64 over J = 4
-  frames, tanh trunks [64, 64], 1 critic, one torch thread), a checkpoint written after every update.
+  minibatch 256, 10 epochs, lr 3e-4 annealed, reward and observation normalisation, Beta policy, GRU 64
+  over J = 4 frames, tanh trunks [64, 64], 1 critic, one torch thread), a checkpoint written after every
+  update.
 * ``ours-hcrmp``: the same for ``--method hcrmp``: 3 critics, ASR + lambda appended to the state,
   lambda per step from the hints through the Semantic Cache (``scm.preseed = true``, as the shipped
   profiles set), every lookup drained and stored after each update.
 * ``sb3``: SB3 PPO, its nearest equivalent: the same 4 envs (``rl.envs.make_learner_env`` with
   ``--method ppo``: the raw state, the env's scalar reward) in a spawned ``SubprocVecEnv``, the same
-  n_steps, batch, epochs, annealed lr, gamma, GAE lambda, clip, ``VecNormalize(norm_obs=False,
-  norm_reward=True)``, separate tanh MLPs [64, 64] for pi and vf, one torch thread. It differs in what
+  n_steps, batch, epochs, annealed lr, gamma, GAE lambda, clip, ``VecNormalize(norm_obs=True,
+  norm_reward=True)`` (norm_obs follows DEFAULT_PPO's ``network.normalize_obs``, on since version 7),
+  separate tanh MLPs [64, 64] for pi and vf, one torch thread. It differs in what
   SB3 lacks: a Gaussian policy (ours: Beta), an MLP over ``VecFrameStack(4)`` (ours: a GRU over the
   same 4 frames), 1 critic (ours-hcrmp: 3), no checkpoint per update.
 
@@ -118,7 +120,7 @@ def sb3_config(ppo: Any) -> dict[str, Any]:
             "anneal_lr": ppo.anneal_lr, "gamma": ppo.gamma, "gae_lambda": ppo.gae_lambda,
             "clip_range": ppo.clip_range, "ent_coef": ppo.ent_coef, "vf_coef": ppo.vf_coef,
             "max_grad_norm": ppo.max_grad_norm, "frame_stack": ppo.network.frames,
-            "normalize_reward": ppo.normalize_reward, "norm_obs": False,
+            "normalize_reward": ppo.normalize_reward, "norm_obs": ppo.network.normalize_obs,
             "net_arch": {"pi": list(ppo.network.hidden_sizes), "vf": list(ppo.network.hidden_sizes)},
             "activation": "tanh", "policy": "MlpPolicy (diagonal Gaussian)", "torch_threads": 1}
 
@@ -151,7 +153,8 @@ def run_sb3(home: str, scenario: str, density: str, steps: int, cfg: dict[str, A
     t0 = time.perf_counter()
     fns = [functools.partial(make_learner_env, EnvSpec("ppo", scenario, density, 0, index=i, n_envs=n, home=home))
            for i in range(n)]
-    env = VecNormalize(VecFrameStack(SubprocVecEnv(fns, start_method="spawn"), cfg["frame_stack"]), norm_obs=False,
+    env = VecNormalize(VecFrameStack(SubprocVecEnv(fns, start_method="spawn"), cfg["frame_stack"]),
+                       norm_obs=cfg["norm_obs"],
                        norm_reward=cfg["normalize_reward"], gamma=cfg["gamma"])
     model = PPO("MlpPolicy", env, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], n_epochs=cfg["n_epochs"],
                 learning_rate=(lambda remaining: lr * remaining) if cfg["anneal_lr"] else lr, gamma=cfg["gamma"],

@@ -267,7 +267,7 @@ class HintEnv(gym.Wrapper):
         self._local_steps += 1
         if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
-        if self._training and truncated and self._timeout_penalty:
+        if self._training and truncated and not terminated and self._timeout_penalty:  # stuck at the limit: once
             terminated, truncated, reward = True, False, self._time_out(float(reward), info)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.rl.moments import merge_moments
 
 
 def check_weights(weights: NDArray[np.floating], where: str) -> None:
@@ -63,11 +64,8 @@ class ReturnScale:
             self.returns = self.returns * self.gamma + rewards[t]
             seen[t] = self.returns
             self.returns[dones[t]] = 0.0
-        batch_mean, batch_var, n = float(seen.mean()), float(seen.var()), seen.size
-        delta, total = batch_mean - self.mean, self.count + n
-        self.mean += delta * n / total
-        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
-        self.count = total
+        self.mean, self.var, self.count = merge_moments(self.mean, self.var, self.count, float(seen.mean()),
+                                                        float(seen.var()), seen.size)
 
     @property
     def scale(self) -> float:

@@ -239,14 +239,11 @@ class HintEnv(gym.Wrapper):
         self._stood = self._stood + 1 if env.ego.speed < STUCK_SPEED else 0
         if self._stood < self._stuck_steps:
             return False, reward
-        penalty = self._stuck_penalty
-        info["rewards"] = {c: info["rewards"][c] + penalty[c] for c in COMPONENTS}
         info["outcome"] = "stuck"
-        return True, reward + env.weights.combine(penalty)
+        return True, self._pay(reward, info, self._stuck_penalty)
 
-    def _time_out(self, reward: float, info: dict[str, Any]) -> float:
-        """The time limit ends a training episode as a failure: the time left is observed, so it terminates."""
-        penalty = self._timeout_penalty
+    def _pay(self, reward: float, info: dict[str, Any], penalty: dict[str, float]) -> float:
+        """Add a failure's ``penalty`` to each component in ``info`` and return the scalar reward with it."""
         info["rewards"] = {c: info["rewards"][c] + penalty[c] for c in COMPONENTS}
         return reward + self.env.unwrapped.weights.combine(penalty)
 
@@ -268,7 +265,8 @@ class HintEnv(gym.Wrapper):
         if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
         if self._training and truncated and not terminated and self._timeout_penalty:  # stuck at the limit: once
-            terminated, truncated, reward = True, False, self._time_out(float(reward), info)
+            # the time left is observed, so the time limit may end the episode as a terminal failure (module doc)
+            terminated, truncated, reward = True, False, self._pay(float(reward), info, self._timeout_penalty)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))
             self._outcomes[outcome] = self._outcomes.get(outcome, 0) + 1

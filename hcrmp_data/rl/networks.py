@@ -34,6 +34,7 @@ from torch.distributions import Beta
 from torch.nn import functional as F
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.rl.moments import merge_moments
 
 
 @dataclass(frozen=True)
@@ -96,13 +97,9 @@ class ObservationNormalizer(nn.Module):
         n = batch.shape[0]
         if n == 0:
             return
-        batch_mean, batch_var = batch.mean(0), batch.var(0, unbiased=False)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        m2 = self.var * self.count + batch_var * n + delta.square() * self.count * n / total
-        self.mean.add_(delta * n / total)
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        merged = merge_moments(self.mean, self.var, self.count, batch.mean(0), batch.var(0, unbiased=False), n)
+        for buffer, value in zip((self.mean, self.var, self.count), merged, strict=True):
+            buffer.copy_(value)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         shift, scale = self.mean.float(), (self.var + self.eps).rsqrt().float()

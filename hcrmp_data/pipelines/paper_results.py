@@ -8,7 +8,6 @@ The Markdown of Tables 1-3 lives here too: every one of their cells is ours next
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -131,16 +130,19 @@ def with_paper(rows: Sequence[dict[str, Any]], paper: dict[str, Any],
 
 
 def claim_rows(paper: dict[str, Any], rows: Sequence[dict[str, Any]],
-               hallucination_rate: float | None) -> list[dict[str, Any]]:
+               surrogate_rate: float | None) -> list[dict[str, Any]]:
     """The paper's stated numbers, each with ours where we have its counterpart.
 
     A number that is a mean of table cells gets our mean over the same cells (rows from ``with_paper``)
-    when every one was evaluated; the LLM's non-hallucination rate gets 100 minus our hints' share.
+    when every one was evaluated. The LLM's non-hallucination rate has no measured counterpart: the
+    surrogate hallucinates at the rate its config sets (``surrogate_rate``; None for a real LLM, whose
+    responses carry no flag), so that row gets the setting, marked as one (``setting``), never as ours.
     """
     conditions, densities = paper["conditions"], paper["densities"]
     out = []
     for claim in paper["claims"]:
         ours: float | None = None
+        setting: float | None = None
         if claim["cells"]:
             cells = [(conditions[c], densities[d]) for c, d in claim["cells"]]
             mine = {(r["scenario"], r["density"]): r for r in rows if r["paper"]["row"] == claim["row"]}
@@ -150,14 +152,14 @@ def claim_rows(paper: dict[str, Any], rows: Sequence[dict[str, Any]],
                 note = f"mean over the same {len(cells)} cells"
             else:
                 note = f"{len(found)} of the {len(cells)} cells evaluated"
-        elif (claim["metric"] == "non-hallucination rate" and hallucination_rate is not None
-              and math.isfinite(hallucination_rate)):
-            ours = 100.0 * (1.0 - hallucination_rate)
-            note = "100 minus the hallucinated share of the hints artifact's responses (see Hints)"
+        elif claim["metric"] == "non-hallucination rate" and surrogate_rate is not None:
+            setting = 100.0 * (1.0 - surrogate_rate)
+            note = (f"a setting, not a measurement: the surrogate hallucinates at hints.surrogate.rate = "
+                    f"{surrogate_rate:g}; what is measured (per scenario and kind, and anchoring) is under Hints")
         else:
             note = claim.get("note", "no counterpart")
         out.append({"text": claim["text"], "paper": float(claim["value"]), "unit": claim["unit"], "ours": ours,
-                    "note": note})
+                    "setting": setting, "note": note})
     return out
 
 
@@ -194,9 +196,17 @@ def _claims_markdown(claims: list[dict[str, Any]]) -> list[str]:
     out = ["## The paper's stated numbers", "", "Numbers the paper states in its text, and ours where we have the "
            "counterpart (same caveat as above).", ""]
     out += md_table(["the paper says", "paper", "ours", "how ours is computed"], [
-        (c["text"], f"{c['paper']:g} {c['unit']}", NO_PAPER if c["ours"] is None else
-         f"{fmt(c['ours'], 1 if c['unit'] == '%' else 2)} {c['unit']}", c["note"]) for c in claims])
+        (c["text"], f"{c['paper']:g} {c['unit']}", _ours(c), c["note"]) for c in claims])
     return [*out, ""]
+
+
+def _ours(claim: dict[str, Any]) -> str:
+    """Our number of a claim row; a setting is marked as one, so it never reads as a measurement."""
+    value = claim["ours"] if claim["ours"] is not None else claim.get("setting")
+    if value is None:
+        return NO_PAPER
+    text = f"{fmt(value, 1 if claim['unit'] == '%' else 2)} {claim['unit']}"
+    return text if claim["ours"] is not None else f"{text} (set, not measured)"
 
 
 def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profile: Profile,

@@ -47,8 +47,8 @@ if TYPE_CHECKING:
 
 REPORT_KIND = "report"
 FORMAT_VERSION = 1  # report.md + tables.json + figures/
-IMPL_VERSION = 3  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers,
-# 3: the top-up table)
+IMPL_VERSION = 4  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers,
+# 3: the top-up table, 4: hallucinations measured per scenario and kind, the LLM's rate marked as a setting)
 REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 
@@ -97,6 +97,13 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
     return "\n".join(out)
 
 
+def surrogate_rate(hints: Artifact | None) -> float | None:
+    """The hallucination rate the hints artifact's surrogate was set to; None without one (a real LLM)."""
+    if hints is None or hints.config.get("backend") != "surrogate":
+        return None
+    return float(hints.config["surrogate"]["rate"])
+
+
 def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> tuple[Artifact, bool]:
     """Write (or find) the report artifact of a run's stage artifacts (``{stage: id}`` in run order)."""
     from hcrmp_data.export.render import render_episode
@@ -132,7 +139,7 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         rollout_table = rollout_rows(rollout_arts)
         hint_table, overall = hint_rows(rollout_arts, hints_art, profile.report.window_ms) if hints_art else ([], {})
         evaluated = with_paper(eval_rows(eval_arts), paper, reflection_rounds(store, eval_arts))
-        claims = claim_rows(paper, evaluated, overall.get("hallucination_rate")) if evaluated else []
+        claims = claim_rows(paper, evaluated, surrogate_rate(hints_art)) if evaluated else []
         swept = [{**row, "rate": rate} for rate, art in sweep_arts for row in eval_rows([art])]
         scm = scm_rows(checkpoint_arts)
         main_evals = {(a.config["scenario"], a.config["density"]): a for a in eval_arts}

@@ -7,6 +7,8 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from hcrmp_data.hints.audit import COLUMNS as AUDIT_COLUMNS
+from hcrmp_data.hints.audit import hallucination_audit
 from hcrmp_data.hints.cache import OUTCOMES
 from hcrmp_data.names import COMPONENTS
 
@@ -45,8 +47,7 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     import numpy as np
 
     weight_columns = (*COMPONENTS, *(f"raw_{w}" for w in COMPONENTS))  # anchored, then raw
-    table = hints.table("hints", columns=["prompt_hash", "status", "hallucinated", "hallucination_kinds",
-                                          "latency_ms", "scenario_class", *weight_columns])
+    table = hints.table("hints", columns=list(dict.fromkeys([*AUDIT_COLUMNS, "latency_ms", "scenario_class"])))
     by_hash: dict[str, list[dict[str, Any]]] = {}
     for row in table.to_pylist():
         by_hash.setdefault(row["prompt_hash"], []).append(row)
@@ -88,7 +89,8 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     flags = [bool(h) for h in table.column("hallucinated").to_pylist() if h is not None]
     overall = {"rows": table.num_rows, "status_counts": dict(sorted(status.items())),
                "hallucination_rate": sum(flags) / len(flags) if flags else float("nan"),
-               "hallucination_kinds": dict(sorted(kinds.items())), "weights_by_class": weights}
+               "hallucination_kinds": dict(sorted(kinds.items())), "weights_by_class": weights,
+               "audit": hallucination_audit(table.to_pylist())}
     return rows, overall
 
 

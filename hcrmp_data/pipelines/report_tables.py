@@ -113,4 +113,30 @@ def hints_markdown(hints: Artifact, hint_table: Sequence[dict[str, Any]], overal
     out += md_table(["class", "samples", *(f"raw {w}" for w in COMPONENTS), *COMPONENTS], [
         (c, v["samples"], *(fmt(v[f"raw_{w}"], 3) for w in COMPONENTS), *(fmt(v[w], 3) for w in COMPONENTS))
         for c, v in overall["weights_by_class"].items()])
-    return [*out, ""]
+    return [*out, "", *audit_markdown(overall.get("audit", {}))]
+
+
+def audit_markdown(audit: dict[str, Any]) -> list[str]:
+    """The hallucinations as measured: per scenario and kind, and what anchoring did (``hints.audit``)."""
+    if not audit.get("flagged"):
+        return []
+    out = ["### Hallucinations, measured", "",
+           "The surrogate hallucinates at the rate its config sets, so the overall share restates a setting. "
+           "Measured here: how the hallucinations fall per scenario and kind (share of responses; a response "
+           "may carry two kinds), and what anchoring did to those that change the weights.", ""]
+    kinds = list(audit["by_scenario"][0]["kinds"])
+    out += md_table(["scenario", "responses", "hallucinated %", *(f"{k} %" for k in kinds)], [
+        (r["scenario"], r["responses"], fmt(100 * r["hallucinated"], 1), *(fmt(100 * r["kinds"][k], 1) for k in kinds))
+        for r in audit["by_scenario"]])
+    a = audit["anchoring"]
+    out += ["", f"Anchoring (CSA) and the {a['weight_hallucinations']} weight hallucinations (skewed or inverted "
+            f"weights; {a['judged']} with a clean response to the same prompt to judge by). The clean-noise band: "
+            f"a clean response's largest weight difference from its prompt's other clean responses, 95th "
+            f"percentile, {fmt(a['band_raw'], 3)} raw and {fmt(a['band_anchored'], 3)} anchored.", ""]
+    out += md_table(["weights", "band", "mean distance to the clean mean", "outside the band"], [
+        ("raw (the response)", fmt(a["band_raw"], 3), fmt(a["mean_distance_raw"], 3), a["outside_raw"]),
+        ("anchored (what training reads)", fmt(a["band_anchored"], 3), fmt(a["mean_distance_anchored"], 3),
+         a["outside_anchored"])])
+    out += ["", f"Moved back within the band by anchoring: **{a['moved_back']}** of {a['outside_raw']} outside it "
+            f"raw; pushed out of it: {a['pushed_out']}.", ""]
+    return out

@@ -199,11 +199,13 @@ def test_claims_get_our_mean_over_the_same_cells(paper: dict[str, Any]) -> None:
     assert claims[high_sr]["note"] == "mean over the same 2 cells"
     overall = next(t for t in by_text if "80.3%" in t)
     assert claims[overall]["ours"] is None and claims[overall]["note"] == "3 of the 12 cells evaluated"
-    llm = next(t for t in by_text if "57.95%" in t)
-    assert claims[llm]["ours"] == pytest.approx(75.0)
-    assert rp.claim_rows(paper, rows, float("nan"))[-1]["ours"] is None
+    llm = next(t for t in by_text if "57.95%" in t)  # the surrogate's rate is set: never shown as ours
+    assert claims[llm]["ours"] is None and claims[llm]["setting"] == pytest.approx(75.0)
+    real_llm = {c["text"]: c for c in rp.claim_rows(paper, rows, None)}[llm]
+    assert real_llm["ours"] is None and real_llm["setting"] is None
     text = "\n".join(rp._claims_markdown(list(claims.values())))
     assert "| 62.5 % | 65.0 % | mean over the same 2 cells |" in text
+    assert "| 57.95 % | 75.0 % (set, not measured) | a setting, not a measurement:" in text
 
 
 def test_caveat_and_sources_are_in_the_report_text(paper: dict[str, Any]) -> None:

@@ -40,15 +40,18 @@ from hcrmp_data.pipelines.report_tables import (
     rollouts_markdown,
     sweep_markdown,
     top_up_markdown,
+    verdicts_markdown,
 )
+from hcrmp_data.pipelines.verdicts import EPISODE_COLUMNS, collect_runs, verdict_rows
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
 REPORT_KIND = "report"
 FORMAT_VERSION = 1  # report.md + tables.json + figures/
-IMPL_VERSION = 4  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers,
-# 3: the top-up table, 4: hallucinations measured per scenario and kind, the LLM's rate marked as a setting)
+IMPL_VERSION = 5  # bump when the report's tables or figures change for the same inputs (2: the paper's numbers,
+# 3: the top-up table, 4: hallucinations measured per scenario and kind, the LLM's rate marked as a setting,
+# 5: a verdict per claim)
 REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 
@@ -57,7 +60,8 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
               hints: Artifact | None, hint_table: list[dict[str, Any]], overall: dict[str, Any],
               evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]],
               swept: list[dict[str, Any]], main_rate: float | None, paper: dict[str, Any] | None = None,
-              claims: list[dict[str, Any]] | None = None, top_ups: list[dict[str, Any]] | None = None) -> str:
+              claims: list[dict[str, Any]] | None = None, top_ups: list[dict[str, Any]] | None = None,
+              verdicts: list[dict[str, Any]] | None = None) -> str:
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
@@ -66,6 +70,7 @@ def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rol
     out += ["## Artifacts", ""]
     out += md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in stages.items()])
     out += [""]
+    out += verdicts_markdown(verdicts or [])
     if evaluated:
         if main_rate is not None:
             out += [f"Tables 1-3 below are at the sweep's hallucination rate {main_rate:g} (stages ending in "
@@ -141,6 +146,10 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         evaluated = with_paper(eval_rows(eval_arts), paper, reflection_rounds(store, eval_arts))
         claims = claim_rows(paper, evaluated, surrogate_rate(hints_art)) if evaluated else []
         swept = [{**row, "rate": rate} for rate, art in sweep_arts for row in eval_rows([art])]
+        judged = sweep_arts if rates else [(None, a) for a in eval_arts]
+        runs = collect_runs((rate, art.table("episodes", columns=list(EPISODE_COLUMNS)).to_pylist())
+                            for rate, art in judged)
+        verdicts = verdict_rows(paper, runs, main) if runs else []
         scm = scm_rows(checkpoint_arts)
         main_evals = {(a.config["scenario"], a.config["density"]): a for a in eval_arts}
         top_ups = top_up_rows(top_up_arts, main_evals, top_up_bases)
@@ -168,10 +177,11 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
             weights_png(hints_art, writer.path("figures/hint_weights.png"), profile.report.dpi)
             figures.append(("figures/hint_weights.png", f"safety weights of {hints_art.id} by scenario class"))
         text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
-                         figures, swept, main, paper, claims, top_ups)
+                         figures, swept, main, paper, claims, top_ups, verdicts)
         writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
         tables = {"profile": profile.name, "stages": stages, "rollouts": rollout_table, "hints": hint_table,
                   "hints_overall": overall, "eval": evaluated, "scm": scm, "sweep": swept, "top_up": top_ups,
+                  "verdicts": verdicts,
                   "paper": {"title": paper["title"], "source": paper["source"], "file": PAPER_FILE,
                             "sha256": config["paper_results"]["sha256"], "claims": claims}}
         writer.write_json(TABLES_FILE, finite_json(tables))

@@ -140,3 +140,20 @@ def audit_markdown(audit: dict[str, Any]) -> list[str]:
     out += ["", f"Moved back within the band by anchoring: **{a['moved_back']}** of {a['outside_raw']} outside it "
             f"raw; pushed out of it: {a['pushed_out']}.", ""]
     return out
+
+
+def verdicts_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """A verdict per claim, with the comparison and its interval (``pipelines.verdicts``, docs/repro.md)."""
+    if not rows:
+        return []
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("supported", "not supported", "inconclusive")}
+    out = ["## Verdicts on the paper's claims", "",
+           "Each claim of the paper, judged by the rule written in docs/repro.md (\"Verdicts\") before a run: "
+           "paired episodes, a 95% interval that resamples training seeds and then episodes, at least two seeds. "
+           "A claim that does not hold in SUMO is a result. Rows: " + ", ".join(f"{n} {v}" for v, n in counts.items())
+           + ".", ""]
+    out += md_table(["claim", "comparison", "ours [95% CI]", "seeds", "verdict", "why"], [
+        (r["claim"], r["comparison"], "—" if r["estimate"] is None else
+         f"{fmt(r['estimate'], 1)} [{fmt(r['lo'], 1)}, {fmt(r['hi'], 1)}] {r['unit']}", r["seeds"] or "—",
+         f"**{r['verdict']}**", r["why"]) for r in rows])
+    return [*out, ""]

@@ -94,8 +94,15 @@ def test_report_names_its_artifacts_and_takes_numbers_from_them(micro: Run) -> N
     for row in metrics:  # Table 1 and Table 2 cells are the eval artifact's metrics rows
         assert f"| {row['SR']:.1f} / {row['CR']:.1f} |" in text
         assert f"| {row['AS']:.1f} [{row['AS_lo']:.1f}, {row['AS_hi']:.1f}] |" in text
-    for title in ("## Table 1", "## Table 2", "## Table 3", "## Semantic Cache outcomes"):
+    for title in ("## Verdicts on the paper's claims", "## Table 1", "## Table 2", "## Table 3",
+                  "## Semantic Cache outcomes", "### Hallucinations, measured"):
         assert title in text
+    verdicts = {r["comparison"]: r for r in tables["verdicts"]}  # one training seed: nothing can be judged
+    assert verdicts["SR hcrmp - ppo, trilemma/medium"]["why"] == "1 training seed(s) in common, 2 needed"
+    assert verdicts["SR hcrmp - hcrmp-no-csa, trilemma/medium"]["kind"] == "ablation"
+    assert {r["verdict"] for r in tables["verdicts"]} == {"inconclusive"}
+    audit = tables["hints_overall"]["audit"]["by_scenario"]
+    assert next(r for r in audit if r["scenario"] == "all")["responses"] == hints.num_rows
     figures = [f["path"] for f in report.manifest["files"] if f["path"].startswith("figures/")]
     assert {"figures/learning_curves.png", "figures/eval_returns.png", "figures/hint_weights.png"} <= set(figures)
     assert all(f"]({f})" in text for f in figures)

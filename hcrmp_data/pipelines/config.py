@@ -84,7 +84,7 @@ class RolloutCells:
 
 @dataclass(frozen=True)
 class TrainCells:
-    """The ``[train]`` table: one checkpoint per (method, scenario, density, seed)."""
+    """The ``[train]`` table: one checkpoint per (method, scenario, density, seed), ``only`` taken out."""
 
     methods: tuple[str, ...] = ("ppo", "hcrmp")  # --method values (rl.methods.METHODS)
     scenarios: tuple[str, ...] = ("trilemma",)  # training conditions (each needs a rollout cell for its hints)
@@ -97,6 +97,8 @@ class TrainCells:
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of rl.config.DEFAULT_PPO (n_envs, network, ...)
     scm: dict[str, Any] = field(default_factory=dict)  # overrides of the Semantic Cache's CacheConfig
     workers: int | None = None  # env processes at once (default: one per env); never changes the result
+    # methods trained in some cells of the grid only: method -> ["scenario/density", ...]; unlisted: every cell
+    only: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("methods", "scenarios", "densities", "seeds"):
@@ -105,16 +107,32 @@ class TrainCells:
                 raise ConfigError(f"train.{name}: list at least one")
             if len(set(values)) != len(values):
                 raise ConfigError(f"train.{name}: each at most once")
+        grid = {f"{sc}/{d}" for sc in self.scenarios for d in self.densities}
+        for method, cells in self.only.items():
+            if method not in self.methods:
+                raise ConfigError(f"train.only.{method}: not one of train.methods ({', '.join(self.methods)})")
+            outside = sorted(set(cells) - grid)
+            if not cells or outside or len(set(cells)) != len(cells):
+                bad = f"; {outside[0]!r} is not one" if outside else ""
+                raise ConfigError(f"train.only.{method}: list cells of the grid, each once, as \"scenario/density\""
+                                  f"{bad} (grid: {', '.join(sorted(grid))})")
         self.runs()  # TrainConfig validates methods, cells, budgets and ppo keys
+
+    def trains(self, method: str, cell: tuple[str, str]) -> bool:
+        """Whether ``method`` trains in ``cell`` (``only`` restricts it; unlisted methods train everywhere)."""
+        return method not in self.only or f"{cell[0]}/{cell[1]}" in self.only[method]
 
     def runs(self) -> list[TrainConfig]:
         return [TrainConfig(method=m, scenario=sc, density=d, steps=self.steps, seed=seed,
                             hint_period=self.hint_period, max_agents=self.max_agents, ppo=dict(self.ppo),
                             scm=dict(self.scm), semantic_embedder=self.semantic_embedder)
-                for sc in self.scenarios for d in self.densities for m in self.methods for seed in self.seeds]
+                for sc in self.scenarios for d in self.densities for m in self.methods if self.trains(m, (sc, d))
+                for seed in self.seeds]
 
     def cells(self) -> list[tuple[str, str]]:
-        return [(sc, d) for sc in self.scenarios for d in self.densities]
+        """The grid's cells where at least one method trains."""
+        return [(sc, d) for sc in self.scenarios for d in self.densities
+                if any(self.trains(m, (sc, d)) for m in self.methods)]
 
 
 @dataclass(frozen=True)
@@ -262,7 +280,8 @@ class Profile:
         out = []
         for cell in self.train.cells():
             for variant in self.hint_variants():
-                if any(self._reads(get_method(m), variant) for m in self.train.methods):
+                trained = [get_method(m) for m in self.train.methods if self.train.trains(m, cell)]
+                if any(self._reads(method, variant) for method in trained):
                     out.append((f"top-up/{cell[0]}/{cell[1]}{variant.stage[len('gen-hints'):]}", cell, variant))
         return out
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -70,6 +71,23 @@ def test_train_cells_need_rollout_cells_and_known_methods(tmp_path: Path) -> Non
         "train/hcrmp-no-csa/merging/medium/seed1"]
 
 
+def test_only_trains_a_method_in_some_cells(tmp_path: Path) -> None:
+    text = ('[pipeline]\nname = "t"\nstages = ["rollout", "gen-hints", "train", "top-up", "eval", "report"]\n'
+            '[rollout]\nscenarios = ["trilemma", "merging"]\ndensities = ["medium"]\n'
+            '[train]\nmethods = ["ppo", "hcrmp-no-csa"]\nscenarios = ["trilemma", "merging"]\n')
+    profile, _ = load_profile(_write(tmp_path, text + 'only = { "hcrmp-no-csa" = ["trilemma/medium"] }\n'))
+    assert [s for s, _ in plan(profile)] == [
+        "rollout/trilemma/medium", "rollout/merging/medium", "gen-hints", "gen-hints/no-retrieval",
+        "train/ppo/trilemma/medium/seed0", "train/hcrmp-no-csa/trilemma/medium/seed0", "train/ppo/merging/medium/seed0",
+        "top-up/trilemma/medium/no-retrieval", "eval/trilemma/medium", "eval/merging/medium", "report"]
+    everywhere, _ = load_profile(_write(tmp_path, text))
+    assert "top-up/merging/medium/no-retrieval" in [s for s, _ in plan(everywhere)]
+    with pytest.raises(ConfigError, match=r"train\.only\.mc-ppo: not one of train\.methods"):
+        load_profile(_write(tmp_path, text + 'only = { "mc-ppo" = ["trilemma/medium"] }\n'))
+    with pytest.raises(ConfigError, match=r"train\.only\.ppo: .*'trilemma/high' is not one"):
+        load_profile(_write(tmp_path, text + 'only = { "ppo" = ["trilemma/high"] }\n'))
+
+
 def test_cells_and_relative_corpus(tmp_path: Path) -> None:
     profile, _ = load_profile(_write(tmp_path, MINIMAL + 'densities = ["low", "high"]\n[kb]\ncorpus = "kb"\n'))
     assert [s for s, _ in plan(profile)] == ["rollout/merging/low", "rollout/merging/high", "report"]
@@ -101,19 +119,36 @@ def test_hallucination_sweep_plan(tmp_path: Path) -> None:
 
 
 def test_paper_lite_and_paper_cover_what_the_tables_need() -> None:
-    from hcrmp_data.pipelines.runner import Shard
     from hcrmp_data.rl.methods import METHODS
 
     main = {"ppo", "mc-ppo", "hcrmp", "hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "llm-reward", "vlm-reward",
             "curriculum-ppo"}
-    for name, seeds in (("paper-lite", 3), ("paper", 5)):
-        profile, _ = load_profile(name)
-        assert len(profile.train.cells()) == 12 and set(profile.train.methods) == main <= set(METHODS)
-        assert len(profile.train.seeds) == seeds
-        assert profile.eval.episodes * seeds >= 100  # paired evaluation episodes per method and cell
-        planned = [s for s, _ in plan(profile)]
-        shards = [[s for s, _ in plan(profile, Shard(i, 12))] for i in range(1, 13)]
-        cell_stages = [s for s in planned if s.startswith(("train/", "top-up/", "eval/"))]
-        owned = [s for part in shards for s in part if s.startswith(("train/", "top-up/", "eval/"))]
-        assert sorted(owned) == sorted(cell_stages)  # every cell stage in exactly one shard
-        assert all("report" not in part for part in shards) and "report" in planned
+    paper, _ = load_profile("paper")  # the full grid
+    assert len(paper.train.cells()) == 12 and set(paper.train.methods) == main <= set(METHODS)
+    assert len(paper.train.seeds) == 5 and paper.eval.episodes * 5 >= 100
+    _every_cell_stage_in_one_shard(paper, 12)
+    lite, _ = load_profile("paper-lite")  # the claims' cells at learning budgets (its header says why)
+    runs = {(t.method, t.scenario, t.density) for _, t, _ in lite.train_runs()}
+    medium = {(sc, "medium") for sc in ("overtaking", "merging", "trilemma", "occluded_pedestrian")}
+    for method in ("ppo", "hcrmp", "llm-reward", "vlm-reward", "curriculum-ppo"):  # Tables 1-2's comparison
+        assert {(method, *c) for c in medium} <= runs
+    assert {("hcrmp", sc, "high") for sc in ("occluded_pedestrian", "trilemma", "overtaking", "merging")} <= runs
+    assert {("hcrmp-no-asr", "trilemma", "medium"), ("hcrmp-no-csa", "trilemma", "medium")} <= runs  # Table 3
+    assert len(lite.train.seeds) >= 2 and lite.train.steps >= 150_000  # the verdicts' least; bench learn's budget
+    assert lite.eval.episodes >= 50 and len(lite.train_runs()) == 52
+    _every_cell_stage_in_one_shard(lite, len(lite.train.cells()))
+    sweep, _ = load_profile("hallucination")  # the hallucination curve at the same budgets
+    assert sweep.sweep.hallucination_rates == (0.0, 0.2, 0.42, 0.6) and {"hcrmp", "llm-reward"} <= set(
+        sweep.train.methods)
+    assert len(sweep.train.seeds) >= 2 and sweep.train.steps == lite.train.steps
+
+
+def _every_cell_stage_in_one_shard(profile: Any, count: int) -> None:
+    from hcrmp_data.pipelines.runner import Shard
+
+    planned = [s for s, _ in plan(profile)]
+    shards = [[s for s, _ in plan(profile, Shard(i, count))] for i in range(1, count + 1)]
+    cell_stages = [s for s in planned if s.startswith(("train/", "top-up/", "eval/"))]
+    owned = [s for part in shards for s in part if s.startswith(("train/", "top-up/", "eval/"))]
+    assert sorted(owned) == sorted(cell_stages)  # every cell stage in exactly one shard
+    assert all("report" not in part for part in shards) and "report" in planned

@@ -47,9 +47,10 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     import numpy as np
 
     weight_columns = (*COMPONENTS, *(f"raw_{w}" for w in COMPONENTS))  # anchored, then raw
-    table = hints.table("hints", columns=list(dict.fromkeys([*AUDIT_COLUMNS, "latency_ms", "scenario_class"])))
+    table = hints.table("hints", columns=[*AUDIT_COLUMNS, "latency_ms", "scenario_class"])
+    every = table.to_pylist()
     by_hash: dict[str, list[dict[str, Any]]] = {}
-    for row in table.to_pylist():
+    for row in every:
         by_hash.setdefault(row["prompt_hash"], []).append(row)
     rows = []
     for artifact in rollouts:
@@ -75,7 +76,7 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     status: dict[str, int] = {}
     kinds: dict[str, int] = {}
     classes: dict[str, dict[str, list[float]]] = {}
-    for row in table.to_pylist():
+    for row in every:
         status[row["status"]] = status.get(row["status"], 0) + 1
         for kind in row["hallucination_kinds"] or ():
             kinds[kind] = kinds.get(kind, 0) + 1
@@ -90,7 +91,7 @@ def hint_rows(rollouts: Sequence[Artifact], hints: Artifact, window_ms: float) -
     overall = {"rows": table.num_rows, "status_counts": dict(sorted(status.items())),
                "hallucination_rate": sum(flags) / len(flags) if flags else float("nan"),
                "hallucination_kinds": dict(sorted(kinds.items())), "weights_by_class": weights,
-               "audit": hallucination_audit(table.to_pylist())}
+               "audit": hallucination_audit(every)}
     return rows, overall
 
 

@@ -17,8 +17,10 @@ inconclusive, whatever the numbers.
   otherwise), not supported when it misses it entirely, inconclusive otherwise.
 * Several pairs (HCRMP above every baseline in a cell, Table 3's ordering): supported when every pair is,
   not supported when one is not, inconclusive otherwise.
-* Hallucination robustness: LLM-dominated RL (llm-reward) loses more SR than LLM-hinted RL (hcrmp)
-  from the lowest to the highest swept rate: the difference of the two drops, paired, as "better".
+* Hallucination robustness, two parts judged as "better" and then as a group: LLM-dominated RL (llm-reward)
+  loses SR from the lowest to the highest swept rate, and it loses more than LLM-hinted RL (hcrmp): the
+  difference of the two drops, paired. (The rule first judged the difference alone; docs/repro.md says why
+  and when it changed.)
 """
 
 from __future__ import annotations
@@ -204,7 +206,8 @@ def ablation_rows(paper: Mapping[str, Any], runs: Runs, rate: float | None) -> l
 
 
 def hallucination_rows(runs: Runs) -> list[dict[str, Any]]:
-    """llm-reward loses more SR than hcrmp from the lowest to the highest swept rate, paired."""
+    """The claim has two parts, both paired from the lowest to the highest swept rate: llm-reward's SR drops
+    (LLM-dominated RL degrades), and it drops more than hcrmp's (LLM-hinted RL holds); it needs both."""
     rates = sorted({r for *_, r in runs if r is not None})
     claim = "LLM-hinted RL (HCRMP) is robust to hallucinations where LLM-dominated RL degrades"
     if len(rates) < 2:
@@ -213,10 +216,13 @@ def hallucination_rows(runs: Runs) -> list[dict[str, Any]]:
                  "why": "no hallucination sweep with two rates or more in this run"}]
     low, high = rates[0], rates[-1]
     cells = sorted({(s, d) for m, s, d, r in runs if m == ROBUST and r == low})
-    terms = [(1.0, DOMINATED, low), (-1.0, DOMINATED, high), (-1.0, ROBUST, low), (1.0, ROBUST, high)]
-    matrix, why = _matrix(runs, terms, cells, "SR")
-    return [_row(claim, "hallucination", f"SR drop from rate {low:g} to {high:g}, llm-reward - hcrmp, "
-                 f"{len(cells)} cell(s)", "points", matrix, why, judge_better)]
+    where = f"from rate {low:g} to {high:g}, {len(cells)} cell(s)"
+    degrades = _matrix(runs, [(1.0, DOMINATED, low), (-1.0, DOMINATED, high)], cells, "SR")
+    holds = _matrix(runs, [(1.0, DOMINATED, low), (-1.0, DOMINATED, high), (-1.0, ROBUST, low), (1.0, ROBUST, high)],
+                    cells, "SR")
+    pairs = [_row(claim, "hallucination", f"llm-reward's SR drop {where}", "points", *degrades, judge_better),
+             _row(claim, "hallucination", f"SR drop {where}, llm-reward - hcrmp", "points", *holds, judge_better)]
+    return [*pairs, _group(claim, "hallucination", "both: llm-reward degrades, and more than hcrmp", pairs)]
 
 
 def _group(claim: str, kind: str, comparison: str, pairs: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -130,12 +130,11 @@ def test_paper_lite_and_paper_cover_what_the_tables_need() -> None:
     lite, _ = load_profile("paper-lite")  # the claims' cells at learning budgets (its header says why)
     runs = {(t.method, t.scenario, t.density) for _, t, _ in lite.train_runs()}
     medium = {(sc, "medium") for sc in ("overtaking", "merging", "trilemma", "occluded_pedestrian")}
-    for method in ("ppo", "hcrmp", "llm-reward", "vlm-reward", "curriculum-ppo"):  # Tables 1-2's comparison
+    for method in ("ppo", "hcrmp", "llm-reward"):  # Tables 1-2's comparison the paper's thesis rests on
         assert {(method, *c) for c in medium} <= runs
-    assert {("hcrmp", sc, "high") for sc in ("occluded_pedestrian", "trilemma", "overtaking", "merging")} <= runs
     assert {("hcrmp-no-asr", "trilemma", "medium"), ("hcrmp-no-csa", "trilemma", "medium")} <= runs  # Table 3
     assert len(lite.train.seeds) >= 2 and lite.train.steps >= 150_000  # the verdicts' least; bench learn's budget
-    assert lite.eval.episodes >= 50 and len(lite.train_runs()) == 52
+    assert lite.eval.episodes >= 50 and len(lite.train_runs()) == 28
     _every_cell_stage_in_one_shard(lite, len(lite.train.cells()))
     sweep, _ = load_profile("hallucination")  # the hallucination curve at the same budgets
     assert sweep.sweep.hallucination_rates == (0.0, 0.2, 0.42, 0.6) and {"hcrmp", "llm-reward"} <= set(

@@ -85,10 +85,18 @@ def test_stated_numbers_need_every_cell_and_read_the_direction() -> None:
     assert {r["verdict"] for t, r in rows.items() if "particularly in high-density" in t} == {"not supported"}
 
 
-def test_hallucination_robustness_compares_the_two_drops() -> None:
+def test_hallucination_robustness_needs_llm_reward_to_degrade_and_more_than_hcrmp() -> None:
     paper = load_paper_results()
     evals = [(0.0, episodes("hcrmp", [0.8]) + episodes("llm-reward", [0.8])),
              (0.6, episodes("hcrmp", [0.75]) + episodes("llm-reward", [0.2]))]
-    row = v.hallucination_rows(v.collect_runs(evals))[0]
-    assert row["verdict"] == "supported" and row["estimate"] == pytest.approx(55.0)  # (80 - 20) - (80 - 75)
+    degrades, holds, both = v.hallucination_rows(v.collect_runs(evals))
+    assert degrades["verdict"] == "supported" and degrades["estimate"] == pytest.approx(60.0)
+    assert holds["verdict"] == "supported" and holds["estimate"] == pytest.approx(55.0)  # (80 - 20) - (80 - 75)
+    assert both["verdict"] == "supported"
+    # llm-reward holds and hcrmp gains: the difference of drops is positive, but nothing degraded
+    flat = [(0.0, episodes("hcrmp", [0.65]) + episodes("llm-reward", [0.9])),
+            (0.6, episodes("hcrmp", [0.95]) + episodes("llm-reward", [0.9]))]
+    degrades, holds, both = v.hallucination_rows(v.collect_runs(flat))
+    assert holds["verdict"] == "supported" and degrades["verdict"] == "not supported"
+    assert both["verdict"] == "not supported"
     assert v.verdict_rows(paper, v.collect_runs(evals[:1]), 0.0)[-1]["verdict"] == "inconclusive"

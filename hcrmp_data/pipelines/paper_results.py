@@ -88,6 +88,17 @@ def paper_index(paper: dict[str, Any]) -> dict[tuple[str, str, str], dict[str, A
     return index
 
 
+def claim_cells(paper: dict[str, Any], claim: dict[str, Any]) -> list[tuple[str, str]]:
+    """Our (scenario, density) of each cell a stated claim averages (none when it names no cells)."""
+    return [(paper["conditions"][c], paper["densities"][d]) for c, d in claim["cells"]]
+
+
+def table3_cell(paper: dict[str, Any]) -> tuple[str, str]:
+    """Our (scenario, density) of Table 3, the ablation (its text names the cell; the table has no column)."""
+    t3 = paper["table3"]
+    return paper["conditions"][t3["condition"]], paper["densities"][t3["density"]]
+
+
 def paper_cell(index: dict[tuple[str, str, str], dict[str, Any]], row: str, scenario: str,
                density: str) -> dict[str, Any]:
     """The paper's numbers for one of our (paper row, scenario, density), or ``{"row", "missing": why}``."""
@@ -138,13 +149,12 @@ def claim_rows(paper: dict[str, Any], rows: Sequence[dict[str, Any]],
     surrogate hallucinates at the rate its config sets (``surrogate_rate``; None for a real LLM, whose
     responses carry no flag), so that row gets the setting, marked as one (``setting``), never as ours.
     """
-    conditions, densities = paper["conditions"], paper["densities"]
     out = []
     for claim in paper["claims"]:
         ours: float | None = None
         setting: float | None = None
         if claim["cells"]:
-            cells = [(conditions[c], densities[d]) for c, d in claim["cells"]]
+            cells = claim_cells(paper, claim)
             mine = {(r["scenario"], r["density"]): r for r in rows if r["paper"]["row"] == claim["row"]}
             found = [mine[c][claim["metric"]] for c in cells if c in mine]
             if len(found) == len(cells):
@@ -267,9 +277,8 @@ def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profil
                   for m in ablation]
         if paper is not None:  # the paper's ablation rows no method of ours reproduces (its "HCRMP w/ ASR")
             ours = {paper_row(m) for m in ABLATION}
-            t3 = paper["table3"]
-            where = (paper["conditions"][t3["condition"]], paper["densities"][t3["density"]])
-            for row, values in t3["rows"].items():
+            where = table3_cell(paper)
+            for row, values in paper["table3"]["rows"].items():
                 if row not in ours and where in cells:
                     table3.append((f"{NO_PAPER} (paper only: {row})", *(c for cell in cells for c in (
                         ("-", " / ".join(fmt(float(values[m]), 1 if m != "AS" else 2) for m in metrics3) + " (T3)")

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from hcrmp_data.pipelines.paper_results import claim_cells, table3_cell
 from hcrmp_data.rl.stats import bootstrap_ci
 from hcrmp_data.seeding import derive_seed
 
@@ -159,11 +160,10 @@ def stated_rows(paper: Mapping[str, Any], runs: Runs, rate: float | None) -> lis
     for claim in paper["claims"]:
         method = by_row.get(claim["row"])
         if not claim["cells"] or method is None:
-            out.append({"claim": claim["text"], "kind": "stated", "comparison": claim["metric"], "unit": claim["unit"],
-                        "estimate": None, "lo": None, "hi": None, "seeds": 0, "verdict": "inconclusive",
-                        "why": "not computable here: " + claim.get("note", "no counterpart")})
+            out.append(_row(claim["text"], "stated", claim["metric"], claim["unit"], None,
+                            "not computable here: " + claim.get("note", "no counterpart"), judge_better))
             continue
-        cells = [(paper["conditions"][c], paper["densities"][d]) for c, d in claim["cells"]]
+        cells = claim_cells(paper, claim)
         metric, value = claim["metric"], float(claim["value"])
         at_least = (metric not in LOWER_IS_BETTER) == (method == ROBUST)
         margin = STATED_MARGIN if metric in PERCENT else RELATIVE_MARGIN * value
@@ -195,8 +195,7 @@ def ranking_rows(runs: Runs, rate: float | None) -> list[dict[str, Any]]:
 
 def ablation_rows(paper: Mapping[str, Any], runs: Runs, rate: float | None) -> list[dict[str, Any]]:
     """Table 3's ordering: full HCRMP above each ablation in the ablation's cell."""
-    t3 = paper["table3"]
-    cell = (paper["conditions"][t3["condition"]], paper["densities"][t3["density"]])
+    cell = table3_cell(paper)
     pairs = [better_row(runs, "Table 3: the full HCRMP outperforms each ablation", "ablation", ROBUST, a, [cell],
                         rate) for a in ABLATIONS if (a, *cell, rate) in runs]
     if not pairs:
@@ -211,9 +210,8 @@ def hallucination_rows(runs: Runs) -> list[dict[str, Any]]:
     rates = sorted({r for *_, r in runs if r is not None})
     claim = "LLM-hinted RL (HCRMP) is robust to hallucinations where LLM-dominated RL degrades"
     if len(rates) < 2:
-        return [{"claim": claim, "kind": "hallucination", "comparison": "SR drop, llm-reward - hcrmp",
-                 "unit": "points", "estimate": None, "lo": None, "hi": None, "seeds": 0, "verdict": "inconclusive",
-                 "why": "no hallucination sweep with two rates or more in this run"}]
+        return [_row(claim, "hallucination", "SR drop, llm-reward - hcrmp", "points", None,
+                     "no hallucination sweep with two rates or more in this run", judge_better)]
     low, high = rates[0], rates[-1]
     cells = sorted({(s, d) for m, s, d, r in runs if m == ROBUST and r == low})
     where = f"from rate {low:g} to {high:g}, {len(cells)} cell(s)"

@@ -264,7 +264,7 @@ class HintEnv(gym.Wrapper):
         self._local_steps += 1
         if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
-        if self._training and truncated and not terminated and self._timeout_penalty:  # stuck at the limit: once
+        if self._training and truncated and not terminated and self._timeout_penalty:  # a stuck end already paid
             # the time left is observed, so the time limit may end the episode as a terminal failure (module doc)
             terminated, truncated, reward = True, False, self._pay(float(reward), info, self._timeout_penalty)
         if terminated or truncated:

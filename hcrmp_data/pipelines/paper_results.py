@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from hcrmp_data.pipelines.report_rows import METRICS
+from hcrmp_data.names import METRIC_NAMES, RATE_METRICS
 from hcrmp_data.pipelines.report_tables import fmt, md_table, scm_markdown
 
 if TYPE_CHECKING:
@@ -189,7 +189,7 @@ def _paper_fmt(row: dict[str, Any], metrics: Sequence[str], sep: str = " / ") ->
     if "values" not in cell:
         return NO_PAPER
     values = cell["values"]
-    return sep.join(fmt(values.get(m), 1 if m in ("SR", "CR") else 2) for m in metrics) + f" (T{cell['table']})"
+    return sep.join(fmt(values.get(m), 1 if m in RATE_METRICS else 2) for m in metrics) + f" (T{cell['table']})"
 
 
 def _paper_markdown(paper: dict[str, Any]) -> list[str]:
@@ -235,7 +235,7 @@ def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profil
         (label[m],
          *(c for sc, d in cells for c in (
              (f"{fmt(by[(m, sc, d)]['SR'], 1)} / {fmt(by[(m, sc, d)]['CR'], 1)}", _paper_fmt(by[(m, sc, d)],
-                                                                                                  ("SR", "CR")))
+                                                                                                  RATE_METRICS))
              if (m, sc, d) in by else ("-", NO_PAPER)))) for m in methods])
     out += [""]
     critical = [c for c in cells if c[0] in SAFETY_CRITICAL]
@@ -250,15 +250,15 @@ def _eval_markdown(rows: list[dict[str, Any]], scm: list[dict[str, Any]], profil
                     f"{cell_rows[0]['episodes']} episodes)", ""]
             table_rows: list[tuple[Any, ...]] = []
             for r in cell_rows:
-                table_rows.append((_method_label(r), *(_ci(r, m) for m in METRICS)))
+                table_rows.append((_method_label(r), *(_ci(r, m) for m in METRIC_NAMES)))
                 cell = r.get("paper", {})
                 if "values" in cell:
                     table_rows.append((f"↳ paper: {cell['row']} (T{cell['table']})",
-                                       *(fmt(cell["values"][m], 1 if m in ("SR", "CR") else 2) for m in METRICS)))
+                                       *(fmt(cell["values"][m], 1 if m in RATE_METRICS else 2) for m in METRIC_NAMES)))
                 else:
                     table_rows.append((f"↳ paper: {NO_PAPER} ({cell.get('missing', 'not looked up')})",
-                                       *(NO_PAPER for _ in METRICS)))
-            out += md_table(["method (paper row)", *METRICS], table_rows)
+                                       *(NO_PAPER for _ in METRIC_NAMES)))
+            out += md_table(["method (paper row)", *METRIC_NAMES], table_rows)
             out += [""]
     else:
         out += ["## Table 2: not filled", "", f"No evaluated cell is safety-critical ({', '.join(SAFETY_CRITICAL)}).",

@@ -8,6 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hcrmp_data.names import RATE_METRICS
+
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
 
@@ -98,7 +100,7 @@ def sweep_png(rows: Sequence[dict[str, Any]], path: Path, dpi: int) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     keys = sorted({(r["method"], r["scenario"], r["density"]) for r in rows})
-    for ax, metric in zip(axes, ("SR", "CR"), strict=True):
+    for ax, metric in zip(axes, RATE_METRICS, strict=True):
         for method, scenario, density in keys:
             key = (method, scenario, density)
             mine = sorted((r for r in rows if (r["method"], r["scenario"], r["density"]) == key),

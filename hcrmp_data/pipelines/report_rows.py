@@ -10,13 +10,10 @@ from typing import TYPE_CHECKING, Any
 from hcrmp_data.hints.audit import COLUMNS as AUDIT_COLUMNS
 from hcrmp_data.hints.audit import hallucination_audit
 from hcrmp_data.hints.cache import OUTCOMES
-from hcrmp_data.names import COMPONENTS
+from hcrmp_data.names import COMPONENTS, METRIC_NAMES
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
-
-# the paper's seven metrics as sim.metrics.METRIC_NAMES orders them; hcrmp_data.sim is imported only where used
-METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
 
 
 def rollout_rows(rollouts: Sequence[Artifact]) -> list[dict[str, Any]]:
@@ -29,12 +26,12 @@ def rollout_rows(rollouts: Sequence[Artifact]) -> list[dict[str, Any]]:
         outcomes: dict[str, int] = {}
         for e in episodes:
             outcomes[e["outcome"]] = outcomes.get(e["outcome"], 0) + 1
-        metrics = aggregate([{m: e[m] for m in METRICS} for e in episodes])
+        metrics = aggregate([{m: e[m] for m in METRIC_NAMES} for e in episodes])
         rows.append({"artifact": artifact.id, "scenario": episodes[0]["scenario"] if episodes else "",
                      "density": episodes[0]["density"] if episodes else "",
                      "policy": episodes[0]["policy"] if episodes else "", "episodes": len(episodes),
                      "steps": sum(int(e["steps"]) for e in episodes), "outcomes": dict(sorted(outcomes.items())),
-                     **{m: float(metrics[m]) for m in METRICS}})
+                     **{m: float(metrics[m]) for m in METRIC_NAMES}})
     return rows
 
 

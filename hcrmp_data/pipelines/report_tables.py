@@ -11,8 +11,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from hcrmp_data.hints.cache import OUTCOMES
-from hcrmp_data.names import COMPONENTS
-from hcrmp_data.pipelines.report_rows import METRICS
+from hcrmp_data.names import COMPONENTS, METRIC_NAMES
 
 if TYPE_CHECKING:
     from hcrmp_data.store import Artifact
@@ -84,9 +83,9 @@ def rollouts_markdown(rollout_table: Sequence[dict[str, Any]]) -> list[str]:
     out = ["## Rollouts: the behaviour data the hints are generated from", "",
            "SR and CR in % of episodes; AS mean speed (m/s), TD distance (m), TS duration (s), SV speed std "
            "(m/s), AV longitudinal acceleration std (m/s^2), means over episodes.", ""]
-    out += md_table(["scenario", "density", "policy", "episodes", *METRICS, "artifact"], [
+    out += md_table(["scenario", "density", "policy", "episodes", *METRIC_NAMES, "artifact"], [
         (r["scenario"], r["density"], r["policy"], r["episodes"], fmt(r["SR"], 1), fmt(r["CR"], 1),
-         *(fmt(r[m]) for m in METRICS[2:]), f"`{r['artifact']}`") for r in rollout_table])
+         *(fmt(r[m]) for m in METRIC_NAMES[2:]), f"`{r['artifact']}`") for r in rollout_table])
     return [*out, ""]
 
 

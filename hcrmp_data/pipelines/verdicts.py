@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from hcrmp_data.names import RATE_METRICS
 from hcrmp_data.pipelines.paper_results import claim_cells, table3_cell
 from hcrmp_data.rl.stats import bootstrap_ci
 from hcrmp_data.seeding import derive_seed
@@ -46,7 +47,6 @@ ABLATIONS = ("hcrmp-no-asr", "hcrmp-no-csa", "hcrmp-no-scm", "mc-ppo")  # Table 
 ROBUST, DOMINATED = "hcrmp", "llm-reward"  # the hallucination claim's two methods
 EPISODE_COLUMNS = ("method", "train_seed", "episode", "scenario", "density", "SR", "CR", "AV")
 LOWER_IS_BETTER = ("CR", "AV")
-PERCENT = ("SR", "CR")
 
 Cell = tuple[str, str]  # (scenario, density)
 Runs = dict[tuple[str, str, str, float | None], dict[int, dict[int, dict[str, float]]]]
@@ -59,7 +59,7 @@ def collect_runs(evals: Iterable[tuple[float | None, Sequence[Mapping[str, Any]]
         for e in episodes:
             seeds = runs.setdefault((e["method"], e["scenario"], e["density"], rate), {})
             seeds.setdefault(int(e["train_seed"]), {})[int(e["episode"])] = {
-                m: float(e[m]) * (100.0 if m in PERCENT else 1.0) for m in ("SR", "CR", "AV")}
+                m: float(e[m]) * (100.0 if m in RATE_METRICS else 1.0) for m in ("SR", "CR", "AV")}
     return runs
 
 
@@ -166,7 +166,7 @@ def stated_rows(paper: Mapping[str, Any], runs: Runs, rate: float | None) -> lis
         cells = claim_cells(paper, claim)
         metric, value = claim["metric"], float(claim["value"])
         at_least = (metric not in LOWER_IS_BETTER) == (method == ROBUST)
-        margin = STATED_MARGIN if metric in PERCENT else RELATIVE_MARGIN * value
+        margin = STATED_MARGIN if metric in RATE_METRICS else RELATIVE_MARGIN * value
         matrix, why = _matrix(runs, [(1.0, method, rate)], cells, metric)
         bound = f"at least {value:g} - {margin:.3g}" if at_least else f"at most {value:g} + {margin:.3g}"
         out.append(_row(claim["text"], "stated", f"{method} {metric} over {len(cells)} cells, {bound}",

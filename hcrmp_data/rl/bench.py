@@ -39,10 +39,9 @@ import numpy as np
 from hcrmp_data.config import apply_overrides, deep_merge, from_dict, to_dict
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.hints.config import HintsConfig
-from hcrmp_data.names import DENSITIES, SCENARIOS
+from hcrmp_data.names import DENSITIES, METRIC_NAMES, RATE_METRICS, SCENARIOS
 from hcrmp_data.rl.config import DEFAULT_PPO, EvalConfig, TrainConfig
 from hcrmp_data.rl.methods import get_method
-from hcrmp_data.sim.metrics import METRIC_NAMES
 from hcrmp_data.workers import exit_with_parent
 
 # A benchmark cell has one density (never mixed).
@@ -459,7 +458,7 @@ def learned_rows(home: str | Path, config: LearnBenchConfig, runs: Sequence[Run]
                 "method": name, "kind": "learned", "scenario": cell[0], "density": cell[1],
                 "seeds": list(config.seeds), "episodes": int(m["episodes"]),
                 **{k: m[k] for k in ("SR", "SR_lo", "SR_hi", "CR", "CR_lo", "CR_hi")},
-                **{k: m[k] for k in METRIC_NAMES if k not in ("SR", "CR")},
+                **{k: m[k] for k in METRIC_NAMES if k not in RATE_METRICS},
                 "SR_by_seed": by_seed,
                 "env_steps": sum(int(s.get("env_steps") or 0) for s in summaries),
                 "wall_s": float(sum(float(s.get("wall_s") or 0.0) for s in every)),
@@ -496,12 +495,12 @@ def reference_rows(home: str | Path, config: LearnBenchConfig, progress: LearnPr
         row: dict[str, Any] = {"method": task.policy, "kind": "reference", "scenario": task.scenario,
                                "density": task.density, "seeds": [], "episodes": len(episodes)}
         for name in METRIC_NAMES:
-            scale = 100.0 if name in ("SR", "CR") else 1.0
+            scale = 100.0 if name in RATE_METRICS else 1.0
             values = np.array([[scale * e[name] for e in episodes]])
             mean, lo, hi = bootstrap_ci(values, ev.bootstrap, ev.confidence,
                                         derive_seed(0, "bootstrap", task.policy, name))
             row[name] = mean
-            if name in ("SR", "CR"):
+            if name in RATE_METRICS:
                 row.update({f"{name}_lo": lo, f"{name}_hi": hi})
         row.update(env_steps=0, wall_s=float(result["wall_s"]),
                    eval_steps=int(sum(e["steps"] for e in episodes)))

@@ -73,13 +73,13 @@ def write_tensorboard(target: Path, rows: Sequence[dict[str, Any]]) -> str:
 
 def metrics_markdown(rows: Sequence[dict[str, Any]], confidence: float) -> str:
     """The metrics table as Markdown (``metrics.md`` and what ``hcrmp-data eval`` prints)."""
-    from hcrmp_data.rl.schemas import METRICS
+    from hcrmp_data.names import METRIC_NAMES
 
     units = {"SR": "%", "CR": "%", "AS": "m/s", "TD": "m", "TS": "s", "SV": "m/s", "AV": "m/s^2"}
-    head = "| method | paper row | seeds x episodes | " + " | ".join(f"{m} ({units[m]})" for m in METRICS) + " |"
-    lines = [head, "|" + "---|" * (3 + len(METRICS))]
+    head = "| method | paper row | seeds x episodes | " + " | ".join(f"{m} ({units[m]})" for m in METRIC_NAMES) + " |"
+    lines = [head, "|" + "---|" * (3 + len(METRIC_NAMES))]
     for r in rows:
-        cells = [f"{r[m]:.2f} [{r[m + '_lo']:.2f}, {r[m + '_hi']:.2f}]" for m in METRICS]
+        cells = [f"{r[m]:.2f} [{r[m + '_lo']:.2f}, {r[m + '_hi']:.2f}]" for m in METRIC_NAMES]
         lines.append(f"| {r['method']} | {r['paper_row'] or '-'} | {r['seeds']} x {r['episodes']} | "
                      + " | ".join(cells) + " |")
     lines.append("")

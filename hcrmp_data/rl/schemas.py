@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from hcrmp_data.hints.schemas import LOOKUPS, MISSES, arrow_schema
+from hcrmp_data.names import METRIC_NAMES
 from hcrmp_data.rollout.schemas import EPISODES as ROLLOUT_EPISODES
 from hcrmp_data.rollout.schemas import STEPS as ROLLOUT_STEPS
 from hcrmp_data.store import Column, TableSchema, register_schema
 
 CHECKPOINT_KIND = "checkpoint"
 EVAL_KIND = "eval"
-METRICS = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
 
 _RUN = [
     Column("checkpoint", "string", None, "checkpoint artifact id"),
@@ -35,7 +35,7 @@ EVAL_METRICS = TableSchema("metrics", [
     Column("seeds", "int32", None, "training seeds (checkpoints)"),
     Column("episodes", "int32", None, "episodes per seed"),
     Column("ci", "string", None, "seeds+episodes (hierarchical bootstrap) or episodes (one seed)"),
-    *[c for m in METRICS for c in (
+    *[c for m in METRIC_NAMES for c in (
         Column(m, "float64", None, f"{m}: mean over episodes (SR, CR in %)"),
         Column(f"{m}_lo", "float64", None, f"{m}: CI lower bound"),
         Column(f"{m}_hi", "float64", None, f"{m}: CI upper bound"),
@@ -47,5 +47,5 @@ for _kind, _schemas in ((CHECKPOINT_KIND, (LOOKUPS, MISSES)), (EVAL_KIND, (EVAL_
     for _schema in _schemas:
         register_schema(_kind, _schema)
 
-__all__ = ["CHECKPOINT_KIND", "EVAL_EPISODES", "EVAL_KIND", "EVAL_METRICS", "EVAL_STEPS", "LOOKUPS", "METRICS",
+__all__ = ["CHECKPOINT_KIND", "EVAL_EPISODES", "EVAL_KIND", "EVAL_METRICS", "EVAL_STEPS", "LOOKUPS", "METRIC_NAMES",
            "MISSES", "arrow_schema"]

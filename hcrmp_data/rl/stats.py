@@ -40,7 +40,7 @@ def bootstrap_ci(values: np.ndarray, resamples: int, confidence: float, seed: in
 def metrics_rows(episodes: Sequence[dict[str, Any]], scenario: str, density: str,
                  config: EvalConfig) -> list[dict[str, Any]]:
     """One metrics row per method: means and bootstrap CIs (SR and CR in percent)."""
-    from hcrmp_data.rl.schemas import METRICS
+    from hcrmp_data.names import METRIC_NAMES, RATE_METRICS
 
     rows = []
     for method_name in sorted({e["method"] for e in episodes}):
@@ -52,8 +52,8 @@ def metrics_rows(episodes: Sequence[dict[str, Any]], scenario: str, density: str
         row: dict[str, Any] = {"method": method_name, "paper_row": get_method(method_name).paper_row,
                                "scenario": scenario, "density": density, "seeds": len(by_seed), "episodes": n_eps,
                                "ci": "seeds+episodes" if len(by_seed) > 1 else "episodes"}
-        for m in METRICS:
-            scale = 100.0 if m in ("SR", "CR") else 1.0
+        for m in METRIC_NAMES:
+            scale = 100.0 if m in RATE_METRICS else 1.0
             matrix = np.array([[scale * e[m] for e in eps[:n_eps]] for eps in by_seed.values()])
             mean, lo, hi = bootstrap_ci(matrix, config.bootstrap, config.confidence,
                                         derive_seed(0, "bootstrap", method_name, m))

@@ -136,7 +136,8 @@ def build_rollout(home: str | Path, config: RolloutConfig,
 
 def _summary(episodes: Any, conditions: Any, config: RolloutConfig) -> dict[str, Any]:
     """Outcome counts, the paper's metrics and the conditions' informativeness."""
-    from hcrmp_data.sim.metrics import METRIC_NAMES, aggregate
+    from hcrmp_data.names import METRIC_NAMES
+    from hcrmp_data.sim.metrics import aggregate
 
     rows = episodes.to_pylist()
     metrics = aggregate([{m: r[m] for m in METRIC_NAMES} | {"outcome": r["outcome"]} for r in rows])

@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from hcrmp_data.errors import ConfigError
+from hcrmp_data.names import METRIC_NAMES
 from hcrmp_data.seeding import derive_seed
-from hcrmp_data.sim.metrics import METRIC_NAMES, aggregate
+from hcrmp_data.sim.metrics import aggregate
 from hcrmp_data.sim.scenarios import check_names
 from hcrmp_data.workers import spawn_pool
 

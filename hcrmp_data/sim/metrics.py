@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-METRIC_NAMES = ("SR", "CR", "AS", "TD", "TS", "SV", "AV")
+from hcrmp_data.names import METRIC_NAMES
 
 
 @dataclass

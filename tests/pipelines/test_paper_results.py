@@ -17,6 +17,7 @@ from typing import Any
 import pytest
 
 from hcrmp_data.config import finite_json
+from hcrmp_data.names import METRIC_NAMES
 from hcrmp_data.pipelines import load_profile
 from hcrmp_data.pipelines import paper_results as rp
 from hcrmp_data.rl.methods import METHODS
@@ -43,12 +44,12 @@ def test_structure_names_are_ours_or_mapped(paper: dict[str, Any]) -> None:
     assert paper["format_version"] == 1
     assert set(paper["conditions"].values()) == set(SCENARIOS)
     assert set(paper["densities"].values()) == set(DENSITIES)
-    assert set(paper["units"]) == set(rp.METRICS)
+    assert set(paper["units"]) == set(METRIC_NAMES)
     sizes = {"table1": (6, 2, 3), "table2": (4, 2, 3), "table3": (3, 1, 1)}  # rows x conditions x densities
     for number, name in enumerate(rp.PAPER_TABLES, start=1):
         table = paper[name]
         assert table["number"] == number and table["label"].startswith("tab:") and table["caption"]
-        assert set(table["metrics"]) <= set(rp.METRICS)
+        assert set(table["metrics"]) <= set(METRIC_NAMES)
         cells = _cells(paper, name)
         rows, conds, dens = sizes[name]
         assert len(cells) == rows * conds * dens, name
@@ -151,7 +152,7 @@ def _row(method: str, scenario: str, density: str, sr: float, cr: float, artifac
     """A synthetic eval metrics row (the shape of rl.stats.metrics_rows plus the artifact id)."""
     row: dict[str, Any] = {"method": method, "paper_row": METHODS[method].paper_row, "scenario": scenario,
                            "density": density, "seeds": 1, "episodes": 4, "ci": "episodes", "artifact": artifact}
-    for m, v in zip(rp.METRICS, (sr, cr, 9.5, 80.0, 40.0, 2.5, 1.5), strict=True):
+    for m, v in zip(METRIC_NAMES, (sr, cr, 9.5, 80.0, 40.0, 2.5, 1.5), strict=True):
         row.update({m: v, f"{m}_lo": v - 1.0, f"{m}_hi": v + 1.0})
     return row
 

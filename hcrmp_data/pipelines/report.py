@@ -56,47 +56,62 @@ REPORT_FILE = "report.md"
 TABLES_FILE = "tables.json"
 
 
-def _markdown(profile: Profile, stages: dict[str, str], kb: Artifact | None, rollout_table: list[dict[str, Any]],
-              hints: Artifact | None, hint_table: list[dict[str, Any]], overall: dict[str, Any],
-              evaluated: list[dict[str, Any]], scm: list[dict[str, Any]], figures: list[tuple[str, str]],
-              swept: list[dict[str, Any]], main_rate: float | None, paper: dict[str, Any] | None = None,
-              claims: list[dict[str, Any]] | None = None, top_ups: list[dict[str, Any]] | None = None,
-              verdicts: list[dict[str, Any]] | None = None) -> str:
+@dataclasses.dataclass(frozen=True)
+class ReportContent:
+    """What the report reads from a run's artifacts: the Markdown and ``tables.json`` are both written from it."""
+
+    stages: dict[str, str]  # {stage: artifact id} in run order
+    kb: Artifact | None
+    hints: Artifact | None  # the run's first gen-hints artifact
+    rollout_table: list[dict[str, Any]]
+    hint_table: list[dict[str, Any]]
+    hints_overall: dict[str, Any]
+    evaluated: list[dict[str, Any]]  # Tables 1-3's rows, at main_rate where the profile sweeps
+    scm: list[dict[str, Any]]
+    swept: list[dict[str, Any]]  # the sweep's rows, each with its rate
+    main_rate: float | None  # the sweep's rate of Tables 1-3; None without a sweep
+    paper: dict[str, Any]  # the published numbers (paper_results.toml)
+    claims: list[dict[str, Any]]
+    top_ups: list[dict[str, Any]]
+    verdicts: list[dict[str, Any]]
+
+
+def _markdown(profile: Profile, content: ReportContent, figures: list[tuple[str, str]]) -> str:
+    c = content
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
     out += ["Every number below is read from the artifacts named next to it; `hcrmp-data show ID` prints any of "
             "them, `hcrmp-data verify` rechecks their hashes.", ""]
     out += ["## Artifacts", ""]
-    out += md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in stages.items()])
+    out += md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in c.stages.items()])
     out += [""]
-    out += verdicts_markdown(verdicts or [])
-    if evaluated:
-        if main_rate is not None:
-            out += [f"Tables 1-3 below are at the sweep's hallucination rate {main_rate:g} (stages ending in "
-                    f"`{rate_tag(main_rate)}`).", ""]
-        if paper is not None:
-            out += _paper_markdown(paper)
-        out += _eval_markdown(evaluated, scm, profile, paper, claims or [])
-        if top_ups:
-            out += top_up_markdown(top_ups)
-    if swept:
-        out += sweep_markdown(swept)
-    if kb is not None:
-        out += kb_markdown(kb)
-    if rollout_table:
-        out += rollouts_markdown(rollout_table)
-    if hints is not None:
-        out += hints_markdown(hints, hint_table, overall, profile.report.window_ms)
+    out += verdicts_markdown(c.verdicts)
+    if c.evaluated:
+        if c.main_rate is not None:
+            out += [f"Tables 1-3 below are at the sweep's hallucination rate {c.main_rate:g} (stages ending in "
+                    f"`{rate_tag(c.main_rate)}`).", ""]
+        out += _paper_markdown(c.paper)
+        out += _eval_markdown(c.evaluated, c.scm, profile, c.paper, c.claims)
+        if c.top_ups:
+            out += top_up_markdown(c.top_ups)
+    if c.swept:
+        out += sweep_markdown(c.swept)
+    if c.kb is not None:
+        out += kb_markdown(c.kb)
+    if c.rollout_table:
+        out += rollouts_markdown(c.rollout_table)
+    if c.hints is not None:
+        out += hints_markdown(c.hints, c.hint_table, c.hints_overall, profile.report.window_ms)
     if figures:
         out += ["## Figures", ""]
         out += [f"![{caption}]({rel})\n\n*{caption}*\n" for rel, caption in figures]
     out += ["## Not in this report yet", ""]
-    if not evaluated:
+    if not c.evaluated:
         out += ["- Tables 1-3, learning curves and return distributions: this profile runs no train/eval stages."]
     if "top-up" not in profile.pipeline.stages:
         out += ["- The top-up from training's misses: this profile has no `top-up` stage."]
-    if not swept:
+    if not c.swept:
         out += ["- The hallucination sweep: this profile has no `[sweep]` (see `pipelines/hallucination.toml`)."]
     out += [""]
     return "\n".join(out)
@@ -176,9 +191,9 @@ def build_report(home: str | Path, profile: Profile, stages: dict[str, str]) -> 
         if hints_art is not None:
             weights_png(hints_art, writer.path("figures/hint_weights.png"), profile.report.dpi)
             figures.append(("figures/hint_weights.png", f"safety weights of {hints_art.id} by scenario class"))
-        text = _markdown(profile, stages, kb_art, rollout_table, hints_art, hint_table, overall, evaluated, scm,
-                         figures, swept, main, paper, claims, top_ups, verdicts)
-        writer.write_bytes(REPORT_FILE, text.encode("utf-8"))
+        content = ReportContent(stages, kb_art, hints_art, rollout_table, hint_table, overall, evaluated, scm, swept,
+                                main, paper, claims, top_ups, verdicts)
+        writer.write_bytes(REPORT_FILE, _markdown(profile, content, figures).encode("utf-8"))
         tables = {"profile": profile.name, "stages": stages, "rollouts": rollout_table, "hints": hint_table,
                   "hints_overall": overall, "eval": evaluated, "scm": scm, "sweep": swept, "top_up": top_ups,
                   "verdicts": verdicts,

@@ -111,3 +111,22 @@ def test_the_time_limit_ends_a_training_episode_with_its_penalty(sumo_env: Hcrmp
         if terminated or truncated:
             break
     assert (terminated, truncated) == (False, True)
+
+
+
+@pytest.mark.parametrize(("last_step", "outcome", "share"), [(-1, "stuck", 1.0), (0, "timeout", 0.5)])
+def test_standing_and_the_time_limit_never_both_pay(sumo_env: HcrmpDrivingEnv, last_step: int, outcome: str,
+                                                     share: float) -> None:
+    """Both options on, the standing limit timed to run out one step before the time limit, or on its step:
+    one failure is paid, the stuck one before the limit, the timeout's on it (the time limit truncates first)."""
+    limit = round(SPECS["overtaking"].time_limit / STEP_LENGTH)
+    env = HintEnv(sumo_env, EnvSpec("ppo", "overtaking", "low", 0))
+    env.reset(seed=1)
+    _, stood_at, _ = brake_until_done(env)
+    stuck_limit = (limit + last_step - stood_at + 1) * STEP_LENGTH  # the standing count reaches it then
+    env = HintEnv(sumo_env, EnvSpec("ppo", "overtaking", "low", 0, stuck_limit=stuck_limit, timeout_penalty=0.5))
+    env.reset(seed=1)
+    steps, _, info = brake_until_done(env)
+    assert (steps, info["outcome"]) == (limit + last_step, outcome)
+    for c in COMPONENTS:
+        assert info["rewards"][c] == pytest.approx(-share * TERMINAL_PENALTY / 3, abs=0.05)

@@ -92,6 +92,18 @@ def test_a_shipped_checkpoint_evaluates_without_training(home: Path) -> None:
 
 
 @pytest.mark.parametrize("profile_name", sorted(INDEX))
+def test_repro_from_the_shipped_checkpoints_trains_nothing(home: Path, profile_name: str) -> None:
+    """A user's ``repro`` in a home merged from ``checkpoints/`` rebuilds the rollouts and finds the rest."""
+    doc = _invoke(home, "repro", "--profile", profile_name, "--jobs", "2")
+    assert doc["artifact"] == INDEX[profile_name]["report"]
+    assert {s: doc["artifacts"][s] for s in INDEX[profile_name]} == INDEX[profile_name]
+    shipped = {i for stages in INDEX.values() for i in _checkpoints(stages).values()}
+    store = Store(home)
+    assert {a.id for a in store.list("checkpoint")} == shipped  # no training ran
+    assert all(list(pruned_files(c.path)) == ["policy/training.safetensors"] for c in store.list("checkpoint"))
+
+
+@pytest.mark.parametrize("profile_name", sorted(INDEX))
 def test_each_profiles_lock_pins_the_run_that_shipped_it(profile_name: str) -> None:
     lock = json.loads((ROOT / "pipelines" / f"{profile_name}.lock").read_text())
     stages = INDEX[profile_name]

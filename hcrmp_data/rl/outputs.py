@@ -13,6 +13,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hcrmp_data.names import METRIC_NAMES
+
 if TYPE_CHECKING:
     from hcrmp_data.rl.methods import Method
 
@@ -73,8 +75,6 @@ def write_tensorboard(target: Path, rows: Sequence[dict[str, Any]]) -> str:
 
 def metrics_markdown(rows: Sequence[dict[str, Any]], confidence: float) -> str:
     """The metrics table as Markdown (``metrics.md`` and what ``hcrmp-data eval`` prints)."""
-    from hcrmp_data.names import METRIC_NAMES
-
     units = {"SR": "%", "CR": "%", "AS": "m/s", "TD": "m", "TS": "s", "SV": "m/s", "AV": "m/s^2"}
     head = "| method | paper row | seeds x episodes | " + " | ".join(f"{m} ({units[m]})" for m in METRIC_NAMES) + " |"
     lines = [head, "|" + "---|" * (3 + len(METRIC_NAMES))]

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hcrmp_data.names import METRIC_NAMES, RATE_METRICS
 from hcrmp_data.rl.methods import get_method
 from hcrmp_data.seeding import derive_seed
 
@@ -40,8 +41,6 @@ def bootstrap_ci(values: np.ndarray, resamples: int, confidence: float, seed: in
 def metrics_rows(episodes: Sequence[dict[str, Any]], scenario: str, density: str,
                  config: EvalConfig) -> list[dict[str, Any]]:
     """One metrics row per method: means and bootstrap CIs (SR and CR in percent)."""
-    from hcrmp_data.names import METRIC_NAMES, RATE_METRICS
-
     rows = []
     for method_name in sorted({e["method"] for e in episodes}):
         mine = [e for e in episodes if e["method"] == method_name]

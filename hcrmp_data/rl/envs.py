@@ -264,8 +264,10 @@ class HintEnv(gym.Wrapper):
         self._local_steps += 1
         if self._training and self._stuck_steps and not (terminated or truncated):
             terminated, reward = self._end_if_stuck(float(reward), info)
-        if self._training and truncated and not terminated and self._timeout_penalty:  # a stuck end already paid
-            # the time left is observed, so the time limit may end the episode as a terminal failure (module doc)
+        if self._training and truncated and self._timeout_penalty:
+            # the time left is observed, so the time limit may end the episode as a terminal failure (module doc).
+            # One failure per episode: the sim truncates only a step that did not terminate, and the stuck check
+            # above skips a truncated step, so on the limit's step the timeout's penalty is the one paid.
             terminated, truncated, reward = True, False, self._pay(float(reward), info, self._timeout_penalty)
         if terminated or truncated:
             outcome = str(info.get("outcome", "timeout" if truncated else "terminated"))

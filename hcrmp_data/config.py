@@ -96,9 +96,32 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
     return value
 
 
+OMIT_AT_DEFAULT = {"omit_at_default": True}
+"""Field metadata of an option added after artifacts were made: ``to_dict`` leaves it out while it holds its
+default, so the dicts of every earlier config, and the ids and bytes made from them, stay what they were."""
+
+
 def to_dict(config: Any) -> dict[str, Any]:
-    """Plain nested dict of a dataclass config (for manifests and ``--print-config``)."""
-    return dataclasses.asdict(config)
+    """Plain nested dict of a dataclass config (for manifests, ids and ``--print-config``).
+
+    ``dataclasses.asdict``, except that fields marked ``OMIT_AT_DEFAULT`` are left out at their default.
+    """
+    return _plain(config)
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not (f.metadata.get("omit_at_default") and getattr(value, f.name) == _default(f))}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def _default(f: dataclasses.Field[Any]) -> Any:
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from hcrmp_data import seeding
-from hcrmp_data.config import to_dict
+from hcrmp_data.config import OMIT_AT_DEFAULT, to_dict
 from hcrmp_data.errors import ConfigError
 from hcrmp_data.rl.advantages import ReturnScale, check_weights, integrate_advantages
 from hcrmp_data.rl.checkpoint import (
@@ -46,6 +46,7 @@ from hcrmp_data.rl.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
+from hcrmp_data.rl.exploration import CopulaNoise, check_rho
 from hcrmp_data.rl.gae import gae
 from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
 from hcrmp_data.rl.rollout_buffer import EnvCursor, RolloutBuffer, component_rewards, push_frame
@@ -81,6 +82,9 @@ class PPOConfig:
     normalize_reward: bool = False  # divide every critic's reward by the running std of the discounted return
     reward_components: tuple[str, ...] = ()  # info["rewards"] keys, one critic each; () = scalar reward
     critic_weights: tuple[float, ...] = ()  # fixed lambda, >= 0, summing to 1; () = equal weights
+    # per action dimension, the step-to-step correlation of its exploration noise, in [0, 1); () or 0: white
+    # (rl.exploration; left out of the config's dict while (), so the ids of runs without it hold)
+    action_noise_rho: tuple[float, ...] = field(default=(), metadata=OMIT_AT_DEFAULT)
     torch_threads: int = 1  # torch intra-op threads, pinned for reproducible reductions
     network: NetworkConfig = field(default_factory=NetworkConfig)  # actor/critic architecture
 
@@ -111,6 +115,8 @@ class PPOConfig:
             )
         object.__setattr__(self, "reward_components", tuple(self.reward_components))
         object.__setattr__(self, "critic_weights", tuple(float(w) for w in self.critic_weights))
+        check_rho(self.action_noise_rho)
+        object.__setattr__(self, "action_noise_rho", tuple(float(r) for r in self.action_noise_rho))
         if len(set(self.reward_components)) != len(self.reward_components):
             raise ConfigError(f"ppo.reward_components: names repeat in {self.reward_components}")
         if self.critic_weights:
@@ -237,7 +243,8 @@ def train(
             env_seeds = [seeding.derive_seed(config.seed, "env", i, "resume", progress.update) for i in range(N)]
         weights_of = _weights_source(weight_fn, config.weights(), N)
 
-        cursor = EnvCursor.start(*envs.reset(seed=env_seeds), frames=config.network.frames)
+        cursor = EnvCursor.start(*envs.reset(seed=env_seeds), frames=config.network.frames,
+                                 noise=CopulaNoise.start(config.action_noise_rho, act_dim, N))
         rollout = RolloutBuffer.empty(T, N, config.network.frames, obs_dim, act_dim, C)
         for update in range(progress.update, config.n_updates):
             t_start = time.perf_counter()
@@ -271,9 +278,10 @@ def collect_rollout(
 ) -> list[float]:
     """Step the envs T times under the current policy, filling ``rollout``; the returns of episodes that ended.
 
-    The action is a Beta sample (the paper's bounded policy, Eq. 1's pi_theta); lambda of each step
-    comes from ``weights_of`` and is stored with the transition, so Eq. 2 weights each sample by the
-    hint it was collected under. Only the draw runs per step: the log-densities and the critics'
+    The action is a Beta sample (the paper's bounded policy, Eq. 1's pi_theta), drawn independently each
+    step or, with ``action_noise_rho``, correlated in time with the same marginal (``rl.exploration``).
+    lambda of each step comes from ``weights_of`` and is stored with the transition, so Eq. 2 weights
+    each sample by the hint it was collected under. Only the draw runs per step: the log-densities and the critics'
     values are computed once over the whole rollout afterwards (elementwise, so the same bits as
     scoring each step alone), since a torch call on one sample costs more in dispatch than in arithmetic.
     With ``network.normalize_obs`` the rollout's observations then join the running statistics, before
@@ -287,8 +295,10 @@ def collect_rollout(
         weights = weights_of(cursor.obs, cursor.infos)
         with torch.inference_mode():
             x_t, conc = model.draw(torch.from_numpy(cursor.window))
-        x = x_t.numpy()
-        rollout.frames[t], rollout.x[t], rollout.conc[t], rollout.weights[t] = cursor.window, x, conc.numpy(), weights
+        x, conc_t = x_t.numpy(), conc.numpy()
+        if cursor.noise is not None:  # correlated in time, the Beta marginal kept (rl.exploration)
+            cursor.noise.resample(x, conc_t, model.cfg.beta_eps)
+        rollout.frames[t], rollout.x[t], rollout.conc[t], rollout.weights[t] = cursor.window, x, conc_t, weights
 
         obs, reward, terminated, truncated, infos = envs.step(act_low + act_scale * x)  # == model.to_env_action(x)
         done = terminated | truncated
@@ -307,6 +317,8 @@ def collect_rollout(
             cursor.episode_return[done] = 0.0
         cursor.obs, cursor.infos = obs, infos
         push_frame(cursor.window, np.asarray(obs, dtype=np.float32), done)
+        if cursor.noise is not None:
+            cursor.noise.restart(done)
 
     if model.obs_norm is not None:  # the newest frame of every window: each observation acted on, once
         model.obs_norm.update(torch.from_numpy(rollout.frames[:, :, -1]))

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hcrmp_data.errors import ConfigError
+
+if TYPE_CHECKING:
+    from hcrmp_data.rl.exploration import CopulaNoise
 
 
 @dataclass
@@ -66,12 +69,14 @@ class EnvCursor:
     infos: dict[str, Any]  # the infos returned with them (the Semantic Cache reads the hint from here)
     window: NDArray[np.float32]  # [N, J, obs_dim] the last J observations, oldest first
     episode_return: NDArray[np.float64]  # [N] scalar return of each running episode so far
+    noise: CopulaNoise | None = None  # the exploration noise's state per env, where it is correlated in time
 
     @classmethod
-    def start(cls, obs: NDArray[Any], infos: dict[str, Any], frames: int) -> EnvCursor:
+    def start(cls, obs: NDArray[Any], infos: dict[str, Any], frames: int,
+              noise: CopulaNoise | None = None) -> EnvCursor:
         """The cursor after ``envs.reset``: every window filled with its first observation."""
         window = np.repeat(np.asarray(obs, dtype=np.float32)[:, None], frames, axis=1)
-        return cls(obs, infos, window, np.zeros(len(window)))
+        return cls(obs, infos, window, np.zeros(len(window)), noise)
 
 
 def push_frame(window: NDArray[np.float32], obs: NDArray[Any], restart: NDArray[np.bool_]) -> None:

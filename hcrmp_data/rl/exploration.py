@@ -1,0 +1,78 @@
+"""Exploration noise correlated in time, with the Beta policy's marginal kept (``ppo.action_noise_rho``).
+
+A Beta policy draws each step's action independently of the last. At 10 Hz that is white noise, whose
+pushes on the steering mostly cancel: a lane change, one lane width held for seconds, is almost never
+drawn. DDPG's Ornstein-Uhlenbeck noise and "pink noise" exploration (Eberhard et al., ICLR 2023)
+correlate the noise in time instead. Here a Gaussian copula does it without changing the policy: each
+env carries a stationary AR(1) state per correlated action dimension,
+
+    z_t = rho z_(t-1) + sqrt(1 - rho^2) e_t,    e_t ~ N(0, 1),
+
+and that dimension's sample is the inverse CDF of the step's Beta(alpha, beta) at Phi(z_t). Phi(z_t) is
+uniform at every step, so each sample still has the step's Beta marginal, and PPO scores it by the
+Beta log-density as before. The state restarts from a fresh draw when its episode ends. The draws come
+from torch's global generator, the one the Beta samples use, so the run seed fixes them and a checkpoint's
+RNG state carries them. Evaluation acts at the Beta mean and never sees this noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from scipy.special import betaincinv, ndtr
+
+from hcrmp_data.errors import ConfigError
+
+
+@dataclass
+class CopulaNoise:
+    """The AR(1) states of N envs for the action dimensions whose rho > 0, and how they resample x."""
+
+    dims: NDArray[np.intp]  # [K] the correlated action dimensions
+    rho: NDArray[np.float64]  # [K] their step-to-step correlation of z
+    z: NDArray[np.float64]  # [N, K] the current states, standard normal
+
+    @classmethod
+    def start(cls, action_noise_rho: Sequence[float], act_dim: int, n_envs: int) -> CopulaNoise | None:
+        """The noise of a run (a first draw of every state), or None where every dimension stays white."""
+        if not action_noise_rho:
+            return None
+        if len(action_noise_rho) != act_dim:
+            raise ConfigError(f"ppo.action_noise_rho: {len(action_noise_rho)} values for an action of {act_dim} "
+                              f"dimensions; give one per dimension (0: white), or [] for none")
+        rho = np.asarray(action_noise_rho, dtype=np.float64)
+        dims = np.flatnonzero(rho > 0.0)
+        if not len(dims):
+            return None
+        return cls(dims, rho[dims], _normal(n_envs, len(dims)))
+
+    def resample(self, x: NDArray[np.float32], conc: NDArray[np.float32], eps: float) -> None:
+        """Step every state once and replace ``x[:, dims]`` by the Beta inverse CDF at Phi(z), in place.
+
+        ``x`` is ``[N, A]``, ``conc`` the ``[N, A, 2]`` (alpha, beta) it was drawn from; the result is
+        clamped to ``[eps, 1 - eps]`` as the policy's own samples are.
+        """
+        n, k = self.z.shape
+        self.z = self.rho * self.z + np.sqrt(1.0 - self.rho * self.rho) * _normal(n, k)
+        c = conc[:, self.dims].astype(np.float64)
+        x[:, self.dims] = np.clip(betaincinv(c[..., 0], c[..., 1], ndtr(self.z)), eps, 1.0 - eps)
+
+    def restart(self, done: NDArray[np.bool_]) -> None:
+        """A fresh state for every env whose episode just ended."""
+        if done.any():
+            self.z[done] = _normal(int(done.sum()), self.z.shape[1])
+
+
+def _normal(n: int, k: int) -> NDArray[np.float64]:
+    return torch.randn((n, k), dtype=torch.float64).numpy()
+
+
+def check_rho(action_noise_rho: Sequence[float]) -> None:
+    """Every rho in [0, 1): 1 would freeze the noise at its first draw."""
+    for i, rho in enumerate(action_noise_rho):
+        if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not 0.0 <= rho < 1.0:
+            raise ConfigError(f"ppo.action_noise_rho[{i}]: must lie in [0, 1) (0: white noise), got {rho!r}")

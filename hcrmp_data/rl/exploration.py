@@ -13,12 +13,15 @@ uniform at every step, so each sample still has the step's Beta marginal, and PP
 Beta log-density as before. The state restarts from a fresh draw when its episode ends. The draws come
 from torch's global generator, the one the Beta samples use, so the run seed fixes them and a checkpoint's
 RNG state carries them. Evaluation acts at the Beta mean and never sees this noise.
+
+With ``ppo.action_noise_anneal`` every rho falls linearly to 0 over that share of the updates: correlated
+noise to find the long manoeuvres early, white noise (still drawn through the inverse CDF) to refine them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -33,8 +36,12 @@ class CopulaNoise:
     """The AR(1) states of N envs for the action dimensions whose rho > 0, and how they resample x."""
 
     dims: NDArray[np.intp]  # [K] the correlated action dimensions
-    rho: NDArray[np.float64]  # [K] their step-to-step correlation of z
+    rho0: NDArray[np.float64]  # [K] their step-to-step correlation of z as configured
     z: NDArray[np.float64]  # [N, K] the current states, standard normal
+    rho: NDArray[np.float64] = field(init=False)  # [K] the correlation now (rho0 until annealed)
+
+    def __post_init__(self) -> None:
+        self.rho = self.rho0
 
     @classmethod
     def start(cls, action_noise_rho: Sequence[float], act_dim: int, n_envs: int) -> CopulaNoise | None:
@@ -49,6 +56,10 @@ class CopulaNoise:
         if not len(dims):
             return None
         return cls(dims, rho[dims], _normal(n_envs, len(dims)))
+
+    def anneal(self, progress: float) -> None:
+        """rho = rho0 * (1 - progress), and 0 from progress 1 on (``progress``: the share of the anneal done)."""
+        self.rho = self.rho0 * max(0.0, 1.0 - progress)
 
     def resample(self, x: NDArray[np.float32], conc: NDArray[np.float32], eps: float) -> None:
         """Step every state once and replace ``x[:, dims]`` by the Beta inverse CDF at Phi(z), in place.

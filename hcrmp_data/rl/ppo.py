@@ -85,6 +85,8 @@ class PPOConfig:
     # per action dimension, the step-to-step correlation of its exploration noise, in [0, 1); () or 0: white
     # (rl.exploration; left out of the config's dict while (), so the ids of runs without it hold)
     action_noise_rho: tuple[float, ...] = field(default=(), metadata=OMIT_AT_DEFAULT)
+    # share of the updates over which every rho falls linearly to 0 (white from then on); 0: held all run
+    action_noise_anneal: float = field(default=0.0, metadata=OMIT_AT_DEFAULT)
     torch_threads: int = 1  # torch intra-op threads, pinned for reproducible reductions
     network: NetworkConfig = field(default_factory=NetworkConfig)  # actor/critic architecture
 
@@ -116,6 +118,12 @@ class PPOConfig:
         object.__setattr__(self, "reward_components", tuple(self.reward_components))
         object.__setattr__(self, "critic_weights", tuple(float(w) for w in self.critic_weights))
         check_rho(self.action_noise_rho)
+        if not 0.0 <= self.action_noise_anneal <= 1.0:
+            raise ConfigError(f"ppo.action_noise_anneal: must lie in [0, 1] (0: rho held all run), "
+                              f"got {self.action_noise_anneal}")
+        if self.action_noise_anneal and not any(self.action_noise_rho):
+            raise ConfigError("ppo.action_noise_anneal: there is no rho > 0 to anneal; set ppo.action_noise_rho "
+                              "too, e.g. [0, 0.8], or leave the anneal at 0")
         object.__setattr__(self, "action_noise_rho", tuple(float(r) for r in self.action_noise_rho))
         if len(set(self.reward_components)) != len(self.reward_components):
             raise ConfigError(f"ppo.reward_components: names repeat in {self.reward_components}")
@@ -249,6 +257,8 @@ def train(
         for update in range(progress.update, config.n_updates):
             t_start = time.perf_counter()
             lr = _anneal_learning_rate(optimizer, config, update)
+            if cursor.noise is not None and config.action_noise_anneal:
+                cursor.noise.anneal(update / (config.action_noise_anneal * config.n_updates))
             finished = collect_rollout(envs, model, rollout, cursor, weights_of, config.reward_components)
             progress.env_steps += T * N
             advantages, returns = critic_advantages(rollout, config, return_scale)

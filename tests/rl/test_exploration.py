@@ -86,3 +86,31 @@ def test_rho_zero_trains_the_same_bytes_as_white_noise_and_rho_changes_them(coun
     assert_bitwise_equal(params(correlated.model), params(again.model))
     key = "actor_head.weight"
     assert not torch.equal(correlated.model.state_dict()[key], white.model.state_dict()[key])
+
+
+def test_anneal_takes_rho_linearly_to_zero_and_holds_it_there() -> None:
+    torch.manual_seed(0)
+    noise = CopulaNoise.start((0.0, 0.8), act_dim=2, n_envs=2)
+    assert noise is not None
+    for progress, rho in [(0.0, 0.8), (0.25, 0.6), (1.0, 0.0), (3.0, 0.0)]:
+        noise.anneal(progress)
+        assert noise.rho == pytest.approx([rho])
+    assert noise.rho0 == pytest.approx([0.8])  # the configured rho is kept for the next update
+
+
+def test_anneal_is_left_out_at_its_default_and_needs_a_rho() -> None:
+    assert "action_noise_anneal" not in to_dict(PPOConfig(action_noise_rho=(0.0, 0.8)))
+    assert to_dict(PPOConfig(action_noise_rho=(0.0, 0.8), action_noise_anneal=0.5))["action_noise_anneal"] == 0.5
+    with pytest.raises(ConfigError, match=r"ppo\.action_noise_anneal: must lie in \[0, 1\]"):
+        PPOConfig(action_noise_rho=(0.0, 0.8), action_noise_anneal=1.5)
+    with pytest.raises(ConfigError, match="ppo.action_noise_anneal: there is no rho > 0 to anneal"):
+        PPOConfig(action_noise_anneal=0.5)
+
+
+def test_an_annealed_run_is_its_own_deterministic_run(countdown) -> None:
+    held = train(tiny(seed=4, action_noise_rho=(0.0, 0.8)), [countdown] * 2)
+    annealed = train(tiny(seed=4, action_noise_rho=(0.0, 0.8), action_noise_anneal=0.5), [countdown] * 2)
+    again = train(tiny(seed=4, action_noise_rho=(0.0, 0.8), action_noise_anneal=0.5), [countdown] * 2)
+    assert_bitwise_equal(params(annealed.model), params(again.model))
+    key = "actor_head.weight"
+    assert not torch.equal(annealed.model.state_dict()[key], held.model.state_dict()[key])

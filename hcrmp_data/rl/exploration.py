@@ -82,8 +82,14 @@ def _normal(n: int, k: int) -> NDArray[np.float64]:
     return torch.randn((n, k), dtype=torch.float64).numpy()
 
 
-def check_rho(action_noise_rho: Sequence[float]) -> None:
-    """Every rho in [0, 1): 1 would freeze the noise at its first draw."""
+def check_noise(action_noise_rho: Sequence[float], action_noise_anneal: float) -> None:
+    """Every rho in [0, 1) (1 would freeze the noise at its first draw); an anneal share in [0, 1], with a rho."""
     for i, rho in enumerate(action_noise_rho):
         if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not 0.0 <= rho < 1.0:
             raise ConfigError(f"ppo.action_noise_rho[{i}]: must lie in [0, 1) (0: white noise), got {rho!r}")
+    if not 0.0 <= action_noise_anneal <= 1.0:
+        raise ConfigError(f"ppo.action_noise_anneal: must lie in [0, 1] (0: rho held all run), "
+                          f"got {action_noise_anneal}")
+    if action_noise_anneal and not any(action_noise_rho):
+        raise ConfigError("ppo.action_noise_anneal: there is no rho > 0 to anneal; set ppo.action_noise_rho "
+                          "too, e.g. [0, 0.8], or leave the anneal at 0")

@@ -46,7 +46,7 @@ from hcrmp_data.rl.checkpoint import (
     restore_rng,
     save_checkpoint,
 )
-from hcrmp_data.rl.exploration import CopulaNoise, check_rho
+from hcrmp_data.rl.exploration import CopulaNoise, check_noise
 from hcrmp_data.rl.gae import gae
 from hcrmp_data.rl.networks import ActorCritic, NetworkConfig
 from hcrmp_data.rl.rollout_buffer import EnvCursor, RolloutBuffer, component_rewards, push_frame
@@ -117,13 +117,7 @@ class PPOConfig:
             )
         object.__setattr__(self, "reward_components", tuple(self.reward_components))
         object.__setattr__(self, "critic_weights", tuple(float(w) for w in self.critic_weights))
-        check_rho(self.action_noise_rho)
-        if not 0.0 <= self.action_noise_anneal <= 1.0:
-            raise ConfigError(f"ppo.action_noise_anneal: must lie in [0, 1] (0: rho held all run), "
-                              f"got {self.action_noise_anneal}")
-        if self.action_noise_anneal and not any(self.action_noise_rho):
-            raise ConfigError("ppo.action_noise_anneal: there is no rho > 0 to anneal; set ppo.action_noise_rho "
-                              "too, e.g. [0, 0.8], or leave the anneal at 0")
+        check_noise(self.action_noise_rho, self.action_noise_anneal)
         object.__setattr__(self, "action_noise_rho", tuple(float(r) for r in self.action_noise_rho))
         if len(set(self.reward_components)) != len(self.reward_components):
             raise ConfigError(f"ppo.reward_components: names repeat in {self.reward_components}")

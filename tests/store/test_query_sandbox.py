@@ -140,7 +140,8 @@ def test_files_other_than_the_views_cannot_be_read(box, capsys, sql) -> None:  #
     assert "Cannot access" in _refused(box, capsys, sql)
 
 
-@pytest.mark.parametrize("sql", ["SELECT count(*) FROM range(10000000000)",
+# A hash per row: DuckDB counts a bare range(10^10) in about 1.4 s on 2 cores, too near the limit (it once finished).
+@pytest.mark.parametrize("sql", ["SELECT sum(hash(range)) FROM range(10000000000)",
                                  "SELECT count(*) FROM range(1000000) a, range(1000000) b"])
 def test_a_query_past_its_time_limit_is_stopped(box, capsys, sql) -> None:  # noqa: ANN001
     err = _refused(box, capsys, sql, "--timeout", "1")

@@ -281,3 +281,29 @@ def test_a_hint_checkpoint_rolls_out_with_its_hints_and_renders(trained: dict[st
     assert Path(png["path"]).stat().st_size > 10_000
     err = error_of(home, capsys, "rollout", "--policy", str(ckpt.path), "--episodes", "1")
     assert "reads hints" in err and "artifact id" in err
+
+
+def test_critic_values_replays_the_episodes_eval_scores(trained: dict[str, Any], tmp_path: Path) -> None:
+    """``benchmarks/critic_values.py`` reads the critics along the very episodes ``eval`` scored: same outcomes,
+    one finite value per critic."""
+    import math
+    from collections import Counter
+
+    import pyarrow.parquet as pq
+
+    from hcrmp_data.names import COMPONENTS
+    from hcrmp_data.store import open_artifact
+
+    home = copy_home({"home": trained["home"]}, tmp_path / "v")
+    ev = invoke(home, "eval", "--checkpoint", trained["artifact"], "--episodes", "2", "--workers", "1")
+    episodes = pq.read_table(open_artifact(ev["artifact"], home).path / "episodes.parquet").to_pylist()
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "critic_values.py"
+    spec = importlib.util.spec_from_file_location("critic_values", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    row = module.critic_values(home, trained["artifact"], 2)
+    assert row["outcomes"] == dict(Counter(e["outcome"] for e in episodes))
+    assert row["steps"] == [e["steps"] for e in sorted(episodes, key=lambda e: e["episode"])]
+    assert set(row["value_at_start"]) == set(COMPONENTS)
+    assert all(math.isfinite(v) for v in row["value_at_start"].values())
+    assert 0.0 <= row["standing_step_share"] <= 1.0 and len(row["first_standing_s"]) == 2

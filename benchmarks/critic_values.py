@@ -3,7 +3,9 @@
 Replays the first ``--episodes`` of the checkpoint's evaluation episodes (the same plan seeds, hints and
 Semantic Cache draws as ``hcrmp-data eval``, actions at the Beta mean) and reads the critics on the
 window the actor acts on. It answers "why does this policy stop?": if the critics value standing above
-driving, the policy learned to stand; if not, the actor failed to follow them.
+driving, the policy learned to stand; if not, the actor failed to follow them. Training divides every
+critic's reward by a running scale (``ppo.normalize_reward``); the values are multiplied back by the
+checkpoint's last scale, so they are in reward units and compare across runs.
 
     python benchmarks/critic_values.py --home H CHECKPOINT_ID [CHECKPOINT_ID ...] --episodes 20 --json
 """
@@ -11,6 +13,7 @@ driving, the policy learned to stand; if not, the actor failed to follow them.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import click
@@ -18,9 +21,10 @@ import numpy as np
 import torch
 
 from hcrmp_data.names import COMPONENTS
+from hcrmp_data.rl.checkpoint import load_checkpoint
 from hcrmp_data.rl.envs import EnvSpec, make_learner_env
 from hcrmp_data.rl.eval_stage import EVAL_RUN_SEED, eval_seeds, open_checkpoint
-from hcrmp_data.rl.policy import MeanPolicy, load_policy
+from hcrmp_data.rl.policy import MeanPolicy, checkpoint_dir_of, load_policy
 from hcrmp_data.store import Store
 
 STANDING = 0.5  # m/s: below this the ego counts as standing
@@ -36,6 +40,8 @@ def critic_values(home: Path, ref: str, episodes: int) -> dict:
                    hints=ck.hints_path, home=str(home), cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
                    max_agents=int(cfg["max_agents"]))
     policy = MeanPolicy(load_policy(ck.artifact.path))
+    moments = load_checkpoint(checkpoint_dir_of(ck.artifact.path), training_state=False).progress.get("return_scale")
+    scale = math.sqrt(moments["var"] + 1e-8) if moments else 1.0  # advantages.ReturnScale.scale at the end
     env = make_learner_env(spec)
     outcomes: dict[str, int] = {}
     first_stop: list[float | None] = []
@@ -49,7 +55,7 @@ def critic_values(home: Path, ref: str, episodes: int) -> dict:
             while not done:
                 action = policy(obs)  # fills the window the critics read
                 with torch.no_grad():
-                    values = policy.model.values(torch.from_numpy(policy.window[None]))[:, 0].numpy()
+                    values = scale * policy.model.values(torch.from_numpy(policy.window[None]))[:, 0].numpy()
                 speed = env.unwrapped.ego.speed
                 if t == 0:
                     start.append(values)
@@ -71,7 +77,7 @@ def critic_values(home: Path, ref: str, episodes: int) -> dict:
         return dict(zip(COMPONENTS, np.round(np.mean(rows, axis=0), 3).tolist(), strict=True)) if rows else None
 
     return {"checkpoint": ck.artifact.id, "method": ck.method.name, "scenario": scenario, "density": density,
-            "train_seed": int(cfg["seed"]), "episodes": episodes, "outcomes": outcomes,
+            "train_seed": int(cfg["seed"]), "episodes": episodes, "reward_scale": round(scale, 4), "outcomes": outcomes,
             "steps": lengths, "first_standing_s": first_stop,
             "standing_step_share": round(len(standing) / (len(standing) + len(driving)), 3),
             "value_at_start": mean(start), "value_driving": mean(driving), "value_standing": mean(standing)}

@@ -87,6 +87,8 @@ class PPOConfig:
     action_noise_rho: tuple[float, ...] = field(default=(), metadata=OMIT_AT_DEFAULT)
     # share of the updates over which every rho falls linearly to 0 (white from then on); 0: held all run
     action_noise_anneal: float = field(default=0.0, metadata=OMIT_AT_DEFAULT)
+    # share of the n_envs whose noise is correlated (the first round(share * n_envs)); the others stay white
+    action_noise_env_share: float = field(default=1.0, metadata=OMIT_AT_DEFAULT)
     torch_threads: int = 1  # torch intra-op threads, pinned for reproducible reductions
     network: NetworkConfig = field(default_factory=NetworkConfig)  # actor/critic architecture
 
@@ -117,7 +119,7 @@ class PPOConfig:
             )
         object.__setattr__(self, "reward_components", tuple(self.reward_components))
         object.__setattr__(self, "critic_weights", tuple(float(w) for w in self.critic_weights))
-        check_noise(self.action_noise_rho, self.action_noise_anneal)
+        check_noise(self.action_noise_rho, self.action_noise_anneal, self.action_noise_env_share, self.n_envs)
         object.__setattr__(self, "action_noise_rho", tuple(float(r) for r in self.action_noise_rho))
         if len(set(self.reward_components)) != len(self.reward_components):
             raise ConfigError(f"ppo.reward_components: names repeat in {self.reward_components}")
@@ -246,7 +248,8 @@ def train(
         weights_of = _weights_source(weight_fn, config.weights(), N)
 
         cursor = EnvCursor.start(*envs.reset(seed=env_seeds), frames=config.network.frames,
-                                 noise=CopulaNoise.start(config.action_noise_rho, act_dim, N))
+                                 noise=CopulaNoise.start(config.action_noise_rho, act_dim, N,
+                                                         config.action_noise_env_share))
         rollout = RolloutBuffer.empty(T, N, config.network.frames, obs_dim, act_dim, C)
         for update in range(progress.update, config.n_updates):
             t_start = time.perf_counter()

@@ -114,3 +114,40 @@ def test_an_annealed_run_is_its_own_deterministic_run(countdown) -> None:
     assert_bitwise_equal(params(annealed.model), params(again.model))
     key = "actor_head.weight"
     assert not torch.equal(annealed.model.state_dict()[key], held.model.state_dict()[key])
+
+
+def test_an_env_share_correlates_the_first_envs_and_leaves_the_rest_white() -> None:
+    torch.manual_seed(0)
+    n = 4000
+    noise = CopulaNoise.start((0.0, 0.8), act_dim=2, n_envs=n, env_share=0.5)
+    assert noise is not None and noise.on[:, 0].tolist() == [1.0] * (n // 2) + [0.0] * (n // 2)
+    conc = np.tile(np.array([[[3.0, 3.0], [ALPHA, BETA]]], np.float32), (n, 1, 1))
+    out = []
+    for _ in range(2):
+        x = np.full((n, 2), 0.5, np.float32)
+        noise.resample(x, conc, 1e-6)
+        out.append(ndtri(stats.beta(ALPHA, BETA).cdf(x[:, 1].astype(np.float64))))
+    correlated = np.corrcoef(out[0][: n // 2], out[1][: n // 2])[0, 1]
+    white = np.corrcoef(out[0][n // 2:], out[1][n // 2:])[0, 1]
+    assert abs(correlated - 0.8) < 0.04 and abs(white) < 0.06, (correlated, white)
+    assert stats.kstest(out[1][n // 2:], stats.norm.cdf).statistic < 0.04  # the white envs keep the marginal
+
+
+def test_env_share_is_left_out_at_its_default_and_checked() -> None:
+    assert "action_noise_env_share" not in to_dict(PPOConfig(action_noise_rho=(0.0, 0.8)))
+    cfg = PPOConfig(n_envs=4, action_noise_rho=(0.0, 0.8), action_noise_env_share=0.5)
+    assert to_dict(cfg)["action_noise_env_share"] == 0.5
+    for share in (0.0, 1.5, 0.1):  # 0.1 of 4 envs rounds to none
+        with pytest.raises(ConfigError, match=r"ppo\.action_noise_env_share: must lie in \(0, 1\]"):
+            PPOConfig(n_envs=4, action_noise_rho=(0.0, 0.8), action_noise_env_share=share)
+    with pytest.raises(ConfigError, match="ppo.action_noise_env_share: there is no rho > 0 to share out"):
+        PPOConfig(n_envs=4, action_noise_env_share=0.5)
+
+
+def test_a_full_env_share_trains_the_same_bytes_and_a_half_share_other_ones(countdown) -> None:
+    held = train(tiny(seed=4, action_noise_rho=(0.0, 0.8)), [countdown] * 2)
+    full = train(tiny(seed=4, action_noise_rho=(0.0, 0.8), action_noise_env_share=1.0), [countdown] * 2)
+    assert_bitwise_equal(params(held.model), params(full.model))
+    half = train(tiny(seed=4, action_noise_rho=(0.0, 0.8), action_noise_env_share=0.5), [countdown] * 2)
+    key = "actor_head.weight"
+    assert not torch.equal(half.model.state_dict()[key], held.model.state_dict()[key])

@@ -77,41 +77,40 @@ class ReportContent:
 
 
 def _markdown(profile: Profile, content: ReportContent, figures: list[tuple[str, str]]) -> str:
-    c = content
     out = [f"# hcrmp-data report: profile `{profile.name}`", ""]
     if profile.pipeline.description:
         out += [profile.pipeline.description, ""]
     out += ["Every number below is read from the artifacts named next to it; `hcrmp-data show ID` prints any of "
             "them, `hcrmp-data verify` rechecks their hashes.", ""]
     out += ["## Artifacts", ""]
-    out += md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in c.stages.items()])
+    out += md_table(["stage", "artifact"], [(stage, f"`{aid}`") for stage, aid in content.stages.items()])
     out += [""]
-    out += verdicts_markdown(c.verdicts)
-    if c.evaluated:
-        if c.main_rate is not None:
-            out += [f"Tables 1-3 below are at the sweep's hallucination rate {c.main_rate:g} (stages ending in "
-                    f"`{rate_tag(c.main_rate)}`).", ""]
-        out += _paper_markdown(c.paper)
-        out += _eval_markdown(c.evaluated, c.scm, profile, c.paper, c.claims)
-        if c.top_ups:
-            out += top_up_markdown(c.top_ups)
-    if c.swept:
-        out += sweep_markdown(c.swept)
-    if c.kb is not None:
-        out += kb_markdown(c.kb)
-    if c.rollout_table:
-        out += rollouts_markdown(c.rollout_table)
-    if c.hints is not None:
-        out += hints_markdown(c.hints, c.hint_table, c.hints_overall, profile.report.window_ms)
+    out += verdicts_markdown(content.verdicts)
+    if content.evaluated:
+        if content.main_rate is not None:
+            out += [f"Tables 1-3 below are at the sweep's hallucination rate {content.main_rate:g} (stages ending in "
+                    f"`{rate_tag(content.main_rate)}`).", ""]
+        out += _paper_markdown(content.paper)
+        out += _eval_markdown(content.evaluated, content.scm, profile, content.paper, content.claims)
+        if content.top_ups:
+            out += top_up_markdown(content.top_ups)
+    if content.swept:
+        out += sweep_markdown(content.swept)
+    if content.kb is not None:
+        out += kb_markdown(content.kb)
+    if content.rollout_table:
+        out += rollouts_markdown(content.rollout_table)
+    if content.hints is not None:
+        out += hints_markdown(content.hints, content.hint_table, content.hints_overall, profile.report.window_ms)
     if figures:
         out += ["## Figures", ""]
         out += [f"![{caption}]({rel})\n\n*{caption}*\n" for rel, caption in figures]
     out += ["## Not in this report yet", ""]
-    if not c.evaluated:
+    if not content.evaluated:
         out += ["- Tables 1-3, learning curves and return distributions: this profile runs no train/eval stages."]
     if "top-up" not in profile.pipeline.stages:
         out += ["- The top-up from training's misses: this profile has no `top-up` stage."]
-    if not c.swept:
+    if not content.swept:
         out += ["- The hallucination sweep: this profile has no `[sweep]` (see `pipelines/hallucination.toml`)."]
     out += [""]
     return "\n".join(out)

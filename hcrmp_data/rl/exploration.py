@@ -20,7 +20,8 @@ noise to find the long manoeuvres early, white noise (still drawn through the in
 With ``ppo.action_noise_env_share`` below 1 only the first ``round(share * n_envs)`` envs of the vector env
 explore with correlated noise and the others stay white, as Ape-X gives each actor its own exploration rate
 (Horgan et al., ICLR 2018): the critics, which value the noisy behaviour policy, then also see what the
-policy earns without long excursions, where one that lasts ends in a crash.
+policy earns without long excursions, where one that lasts ends in a crash. Measured on SUMO it did not help
+(docs/rl.md, "Why hcrmp stands on trilemma/high"); it stays so that those runs can be rebuilt.
 """
 
 from __future__ import annotations

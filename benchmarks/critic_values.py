@@ -13,17 +13,18 @@ checkpoint's last scale, so they are in reward units and compare across runs.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
+from typing import Any
 
 import click
 import numpy as np
 import torch
 
 from hcrmp_data.names import COMPONENTS
+from hcrmp_data.rl.advantages import ReturnScale
 from hcrmp_data.rl.checkpoint import load_checkpoint
-from hcrmp_data.rl.envs import EnvSpec, make_learner_env
-from hcrmp_data.rl.eval_stage import EVAL_RUN_SEED, eval_seeds, open_checkpoint
+from hcrmp_data.rl.envs import make_learner_env
+from hcrmp_data.rl.eval_stage import eval_env_spec, eval_seeds, open_checkpoint
 from hcrmp_data.rl.policy import MeanPolicy, checkpoint_dir_of, load_policy
 from hcrmp_data.store import Store
 
@@ -36,13 +37,9 @@ def critic_values(home: Path, ref: str, episodes: int) -> dict:
     ck = open_checkpoint(Store(home), ref)
     cfg = ck.config
     scenario, density = str(cfg["scenario"]), str(cfg["density"])
-    spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
-                   hints=ck.hints_path, home=str(home), cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
-                   max_agents=int(cfg["max_agents"]))
     policy = MeanPolicy(load_policy(ck.artifact.path))
-    moments = load_checkpoint(checkpoint_dir_of(ck.artifact.path), training_state=False).progress.get("return_scale")
-    scale = math.sqrt(moments["var"] + 1e-8) if moments else 1.0  # advantages.ReturnScale.scale at the end
-    env = make_learner_env(spec)
+    scale = _reward_scale(ck)
+    env = make_learner_env(eval_env_spec(ck, scenario, str(home)))
     outcomes: dict[str, int] = {}
     first_stop: list[float | None] = []
     lengths: list[int] = []
@@ -81,6 +78,16 @@ def critic_values(home: Path, ref: str, episodes: int) -> dict:
             "steps": lengths, "first_standing_s": first_stop,
             "standing_step_share": round(len(standing) / (len(standing) + len(driving)), 3),
             "value_at_start": mean(start), "value_driving": mean(driving), "value_standing": mean(standing)}
+
+
+def _reward_scale(ck: Any) -> float:
+    """The running return scale training divided every critic's reward by at its end (1 without one)."""
+    state = load_checkpoint(checkpoint_dir_of(ck.artifact.path), training_state=False).progress.get("return_scale")
+    if not state:
+        return 1.0
+    scale = ReturnScale(len(state["returns"]), float(ck.config["ppo"]["gamma"]))
+    scale.load(state)
+    return scale.scale
 
 
 @click.command()

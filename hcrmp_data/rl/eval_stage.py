@@ -187,6 +187,17 @@ def _same(ckpts: Sequence[_Checkpoint], key: str, flag: str) -> str:
     return values[0]
 
 
+def eval_env_spec(ck: _Checkpoint, scenario: str, home: str) -> Any:
+    """The learner env a checkpoint is evaluated in: its hints through a fresh Semantic Cache per episode,
+    the cache's draws from ``EVAL_RUN_SEED`` (the density comes with each episode's reset)."""
+    from hcrmp_data.rl.envs import EnvSpec
+
+    cfg = ck.config
+    return EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
+                   hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
+                   max_agents=int(cfg["max_agents"]))
+
+
 def _run_episodes(ckpts: Sequence[_Checkpoint], scenario: str, seeds: Sequence[tuple[int, str]], workers: int,
                   home: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[Any]]:
     """Every checkpoint's episodes over one pool of worker processes, merged in (checkpoint, episode) order.
@@ -194,17 +205,12 @@ def _run_episodes(ckpts: Sequence[_Checkpoint], scenario: str, seeds: Sequence[t
     A task is one checkpoint's share of the episodes; each worker runs its tasks one after another,
     so a process never holds two simulations, and the merged rows do not depend on ``workers``.
     """
-    from hcrmp_data.rl.envs import EnvSpec
-
     jobs = [(j, s, d) for j, (s, d) in enumerate(seeds)]
     per_ckpt = max(1, min(workers, len(jobs)))
     tasks = []
     for ck in ckpts:
-        cfg = ck.config
-        spec = EnvSpec(ck.method.name, scenario, "medium", EVAL_RUN_SEED, hint_period=int(cfg["hint_period"]),
-                       hints=ck.hints_path, home=home, cache=dict(cfg.get("scm") or {}), cache_per_episode=True,
-                       max_agents=int(cfg["max_agents"]))
-        meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(cfg["seed"])}
+        spec = eval_env_spec(ck, scenario, home)
+        meta = {"checkpoint": ck.artifact.id, "method": ck.method.name, "train_seed": int(ck.config["seed"])}
         tasks += [(str(ck.artifact.path), spec, jobs[i::per_ckpt], meta) for i in range(per_ckpt)]
     with spawn_pool(min(workers, len(tasks))) as pool:
         results = list(pool.map(_episodes_worker, *zip(*tasks, strict=True)))

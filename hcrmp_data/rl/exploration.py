@@ -95,8 +95,8 @@ def _normal(n: int, k: int) -> NDArray[np.float64]:
     return torch.randn((n, k), dtype=torch.float64).numpy()
 
 
-def check_noise(action_noise_rho: Sequence[float], action_noise_anneal: float, env_share: float = 1.0,
-                n_envs: int = 1) -> None:
+def check_noise(action_noise_rho: Sequence[float], action_noise_anneal: float, env_share: float,
+                n_envs: int) -> None:
     """Every rho in [0, 1) (1 would freeze the noise at its first draw); an anneal share in [0, 1], with a rho;
     an env share in (0, 1] that leaves at least one env correlated, with a rho."""
     for i, rho in enumerate(action_noise_rho):

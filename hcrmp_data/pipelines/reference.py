@@ -70,8 +70,12 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
     source = Store(home)
     ids = reference_ids(source, artifacts)
     target = Store(out)
+    replaced = _replaced_copies(target, source, ids, index)  # refuses before anything is deleted
     _remove_unreferenced(target, index, keep=set(ids))
-    _remove_replaced(target, source, ids, index)
+    for aid in replaced:
+        path = target.path_for(aid)
+        _make_writable(path)
+        shutil.rmtree(path)
     merge_stores(target, [home], only=set(ids))
     for aid in ids:
         artifact = target.open(aid)
@@ -110,14 +114,15 @@ def _remove_unreferenced(target: Store, index: dict[str, dict[str, str]], keep: 
     return removed
 
 
-def _remove_replaced(target: Store, source: Store, ids: list[str], index: dict[str, dict[str, str]]) -> None:
-    """Delete the shipped copies that this run rebuilt with other content, so that its own replace them.
+def _replaced_copies(target: Store, source: Store, ids: list[str], index: dict[str, dict[str, str]]) -> list[str]:
+    """The shipped copies that this run rebuilt with other content, to be deleted so that its own replace them.
 
     Same id, other content: a platform-class artifact (FAISS retrieval, torch weights) rebuilt on a
     machine of another ISA level. Kept, the run's checkpoints would name inputs whose hashes are not the
     shipped ones. A copy another shipped profile also names cannot be swapped under it: re-ship that one.
     """
     others = {i for stages in index.values() for i in reference_ids(target, stages)}
+    replaced = []
     for aid in ids:
         if not target.exists(aid):
             continue
@@ -127,9 +132,8 @@ def _remove_replaced(target: Store, source: Store, ids: list[str], index: dict[s
             names = sorted(p for p, stages in index.items() if aid in reference_ids(target, stages))
             raise SystemExit(f"{target.home}: {aid} was rebuilt with other content (another platform?) and profile(s) "
                              f"{', '.join(names)} ship the old copy; re-ship them on this machine too")
-        path = target.path_for(aid)
-        _make_writable(path)
-        shutil.rmtree(path)
+        replaced.append(aid)
+    return replaced
 
 
 def _write_index(out: Path, index: dict[str, dict[str, str]]) -> None:

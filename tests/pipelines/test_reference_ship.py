@@ -43,6 +43,12 @@ def test_a_copy_another_profile_ships_is_not_swapped_under_it(tmp_path: Path) ->
     new_home, _ = _home(tmp_path / "v3", b"\x02" * 64)
     out = tmp_path / "checkpoints"
     ship(old_home, {"train/a": aid}, "paper-lite", out)
+    smoke_home = Store(tmp_path / "smoke")
+    smoke_old, _ = smoke_home.build(spec(config={"seed": 8}), lambda w: w.write_bytes("weights.bin", b"\x03"))
+    ship(smoke_home.home, {"train/b": smoke_old.id}, "smoke", out)
     with pytest.raises(SystemExit, match="paper-lite ship the old copy"):
         ship(new_home, {"train/a": aid}, "smoke", out)
     assert (Store(out).path_for(aid) / "weights.bin").read_bytes() == b"\x01" * 64
+    # the refused run deleted nothing: smoke's old entry is whole, as its index still says
+    assert read_index(out) == {"paper-lite": {"train/a": aid}, "smoke": {"train/b": smoke_old.id}}
+    assert (Store(out).path_for(smoke_old.id) / "weights.bin").read_bytes() == b"\x03"

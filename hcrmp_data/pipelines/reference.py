@@ -23,6 +23,7 @@ Each profile's entry is replaced on its own; the other profiles' artifacts stay.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import tempfile
@@ -136,6 +137,16 @@ def _replaced_copies(target: Store, source: Store, ids: list[str], index: dict[s
     return replaced
 
 
+def write_run_lock(home: str | Path, artifacts: dict[str, str], path: Path) -> Path:
+    """Pin the run's own artifacts (every stage's id) in ``path``: with ``--from-home`` the home may hold
+    other runs' artifacts too, which the profile's lock must not name."""
+    from hcrmp_data.store.verify import verify, write_lock
+
+    report = verify(str(home), Store(home))
+    run = set(artifacts.values())
+    return write_lock(dataclasses.replace(report, checks=[c for c in report.checks if c.id in run]), path)
+
+
 def _write_index(out: Path, index: dict[str, dict[str, str]]) -> None:
     (out / INDEX_FILE).write_text(json.dumps({"profiles": index}, indent=2, sort_keys=True) + "\n")
 
@@ -144,7 +155,6 @@ def main(argv: list[str] | None = None) -> None:
     """Run ``--profile`` in a fresh home (or find it finished in ``--from-home``) and ship it to ``--out``."""
     from hcrmp_data.pipelines.config import load_profile
     from hcrmp_data.pipelines.runner import Shard, run_profile
-    from hcrmp_data.store.verify import verify, write_lock
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profile", default="smoke")
@@ -169,7 +179,7 @@ def main(argv: list[str] | None = None) -> None:
             artifacts.update(run_profile(home, profile, shard=shard).artifacts)
         ids = ship(home, artifacts, profile.name, args.out)
         if args.lock:
-            write_lock(verify(str(home), Store(home)), Path(args.lock))
+            write_run_lock(home, artifacts, Path(args.lock))
         _make_writable(Path(scratch))
     print(f"shipped {len(ids)} artifacts of profile {profile.name} into {args.out}"
           + (f"; wrote {args.lock}" if args.lock else ""))

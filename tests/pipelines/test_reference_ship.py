@@ -7,11 +7,12 @@ would name inputs whose hashes are not the shipped ones.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
-from hcrmp_data.pipelines.reference import read_index, ship
+from hcrmp_data.pipelines.reference import read_index, ship, write_run_lock
 from hcrmp_data.store import Store
 from tests.store.helpers import spec, steps_table
 
@@ -52,3 +53,10 @@ def test_a_copy_another_profile_ships_is_not_swapped_under_it(tmp_path: Path) ->
     # the refused run deleted nothing: smoke's old entry is whole, as its index still says
     assert read_index(out) == {"paper-lite": {"train/a": aid}, "smoke": {"train/b": smoke_old.id}}
     assert (Store(out).path_for(smoke_old.id) / "weights.bin").read_bytes() == b"\x03"
+
+
+def test_a_run_lock_pins_the_run_and_not_the_rest_of_its_home(tmp_path: Path) -> None:
+    home, aid = _home(tmp_path / "home", b"\x01" * 64)
+    Store(home).build(spec(config={"seed": 9}), lambda w: w.write_bytes("weights.bin", b"\x04"))  # another run
+    lock = json.loads(write_run_lock(home, {"train/a": aid}, tmp_path / "run.lock").read_text())
+    assert set(lock["artifacts"]) == {aid}  # another run's artifact in the same home is not pinned

@@ -6,8 +6,8 @@ this parent never imports it), ``--updates`` PPO updates of n_envs x n_steps (4 
 * ``ours-ppo``: ``rl.train_stage.train_checkpoint`` itself, i.e. what ``hcrmp-data train --method ppo``
   does: DEFAULT_PPO as ``resolve_ppo`` resolves it (today 4 envs in async spawned workers, n_steps 256,
   minibatch 256, 10 epochs, lr 3e-4 annealed, reward and observation normalisation, Beta policy, GRU 64
-  over J = 4 frames, tanh trunks [64, 64], 1 critic, one torch thread), a checkpoint written after every
-  update.
+  over J = 4 frames, tanh trunks [64, 64], 1 critic, one torch thread, steering noise correlated in time
+  and annealed), a checkpoint written after every update.
 * ``ours-hcrmp``: the same for ``--method hcrmp``: 3 critics, ASR + lambda appended to the state,
   lambda per step from the hints through the Semantic Cache (``scm.preseed = true``, as the shipped
   profiles set), every lookup drained and stored after each update.
@@ -17,7 +17,8 @@ this parent never imports it), ``--updates`` PPO updates of n_envs x n_steps (4 
   norm_reward=True)`` (norm_obs follows DEFAULT_PPO's ``network.normalize_obs``, on since version 7),
   separate tanh MLPs [64, 64] for pi and vf, one torch thread. It differs in what
   SB3 lacks: a Gaussian policy (ours: Beta), an MLP over ``VecFrameStack(4)`` (ours: a GRU over the
-  same 4 frames), 1 critic (ours-hcrmp: 3), no checkpoint per update.
+  same 4 frames), white exploration noise (ours: the steering's correlated, ``rl.exploration``), 1 critic
+  (ours-hcrmp: 3), no checkpoint per update.
 
 Figures per run: ``steps_per_s`` = env steps / seconds of collection + update (start-up excluded;
 ours: each update as ``ppo.train`` times it, so the checkpoint write and lookup drain between
@@ -64,6 +65,8 @@ SB3_DIFFERENCES = ["policy: Gaussian (SB3) vs Beta (ours)",
                    "memory: MLP over VecFrameStack(4) (SB3) vs GRU over the same 4 frames (ours)",
                    "critics: 1 (SB3, ours-ppo) vs 3 (ours-hcrmp: safety, efficiency, comfort)",
                    "observation: raw state (SB3, ours-ppo) vs raw + ASR + lambda (ours-hcrmp)",
+                   "exploration: white (SB3) vs steering noise correlated in time through a copula, annealed to "
+                   "white (ours: DEFAULT_PPO's action_noise_rho [0, 0.8], action_noise_anneal 0.75; version 9)",
                    "ours writes a checkpoint after every update (and ours-hcrmp its SCM lookups), SB3 nothing"]
 
 

@@ -27,6 +27,10 @@ DEFAULT_PPO: dict[str, Any] = {
     "ent_coef": 0.0,
     "clip_range": 0.2,
     "vector_env": "async",
+    # steering noise correlated in time (rho 0.8), annealed to white over the first 3/4 of the updates
+    # (rl.exploration; docs/rl.md, "Version 9: correlated steering noise, annealed, is the default")
+    "action_noise_rho": [0.0, 0.8],
+    "action_noise_anneal": 0.75,
     "network": {"frames": 4, "hidden_sizes": [64, 64], "gru_size": 64, "init_concentration": 8.0,
                 "normalize_obs": True},
 }

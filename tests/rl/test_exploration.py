@@ -1,4 +1,5 @@
-"""Exploration noise correlated in time: the Beta marginal kept, the correlation there, white by default."""
+"""Exploration noise correlated in time: the Beta marginal kept, the correlation there, white in a bare PPOConfig and
+correlated steering, annealed, in the SUMO defaults."""
 
 from __future__ import annotations
 
@@ -105,6 +106,18 @@ def test_anneal_is_left_out_at_its_default_and_needs_a_rho() -> None:
         PPOConfig(action_noise_rho=(0.0, 0.8), action_noise_anneal=1.5)
     with pytest.raises(ConfigError, match="ppo.action_noise_anneal: there is no rho > 0 to anneal"):
         PPOConfig(action_noise_anneal=0.5)
+
+
+def test_sumo_defaults_anneal_a_correlated_steering_and_white_noise_is_the_config_before() -> None:
+    from hcrmp_data.rl.config import TrainConfig
+    from hcrmp_data.rl.methods import get_method
+    from hcrmp_data.rl.train_stage import resolve_ppo
+
+    default = to_dict(resolve_ppo(TrainConfig(), get_method("hcrmp")))
+    assert (default["action_noise_rho"], default["action_noise_anneal"]) == ((0.0, 0.8), 0.75)  # in every new id
+    white = to_dict(resolve_ppo(TrainConfig(ppo={"action_noise_rho": [], "action_noise_anneal": 0}),
+                                get_method("hcrmp")))
+    assert white == {k: v for k, v in default.items() if k not in ("action_noise_rho", "action_noise_anneal")}
 
 
 def test_an_annealed_run_is_its_own_deterministic_run(countdown) -> None:

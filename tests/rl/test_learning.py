@@ -2,8 +2,10 @@
 
 One run of 24 updates with the shared defaults (4 envs x 256 steps: 24,576 env steps, 44 s on the
 quiet 2-core machine, about 2.5 min under load) on overtaking at low density, read from the
-checkpoint's curve table. Measured here (seed 0, version 7: observation normalisation): over the first
-2 updates 88% of the episodes leave the road and the mean return is -8.5; over the last 8, 5% and -0.7.
+checkpoint's curve table. Measured here (seed 0, version 9: the steering noise correlated, annealed over
+the first 18 updates; 80 s under load): over the first 2 updates 89% of the episodes leave the road and the
+mean return is -8.9; over the last 8, 4% and +3.0. Version 7 (observation normalisation) gave 88% -> 5% and
+-8.5 -> -0.7.
 It learns faster than version 5 did (over the first 4 updates 64% off the road, 87% in version 5), so
 the start is the first 2 updates. Version 5 (one throttle/brake gain, scripted-prefix starts) gave 87% ->
 12% and -8.1 -> -1.4 over the first 4 and the last 8; version 4 86% -> 0% and -9.2 -> -6.6. The

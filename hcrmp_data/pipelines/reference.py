@@ -74,9 +74,7 @@ def ship(home: str | Path, artifacts: dict[str, str], profile: str, out: str | P
     replaced = _replaced_copies(target, source, ids, index)  # refuses before anything is deleted
     _remove_unreferenced(target, index, keep=set(ids))
     for aid in replaced:
-        path = target.path_for(aid)
-        _make_writable(path)
-        shutil.rmtree(path)
+        _delete(target.path_for(aid))
     merge_stores(target, [home], only=set(ids))
     for aid in ids:
         artifact = target.open(aid)
@@ -109,8 +107,7 @@ def _remove_unreferenced(target: Store, index: dict[str, dict[str, str]], keep: 
     removed = []
     for artifact in target.list():
         if artifact.id not in keep:
-            _make_writable(artifact.path)
-            shutil.rmtree(artifact.path)
+            _delete(artifact.path)
             removed.append(artifact.id)
     return removed
 
@@ -145,6 +142,12 @@ def write_run_lock(home: str | Path, artifacts: dict[str, str], path: Path) -> P
     report = verify(str(home), Store(home))
     run = set(artifacts.values())
     return write_lock(dataclasses.replace(report, checks=[c for c in report.checks if c.id in run]), path)
+
+
+def _delete(path: Path) -> None:
+    """Remove a shipped artifact directory (its copies are read-only)."""
+    _make_writable(path)
+    shutil.rmtree(path)
 
 
 def _write_index(out: Path, index: dict[str, dict[str, str]]) -> None:
